@@ -1,0 +1,11 @@
+"""synergy-lab core: motion data, kinematics, synergies, dynamic primitives, crowds.
+
+No rendering and no PsychoPy here; those live in ``stimuli`` and ``experiments``.
+"""
+
+from synergy_core.errors import SynergyError
+from synergy_core.motion import Motion
+from synergy_core.skeleton import Skeleton
+
+__all__ = ["Motion", "Skeleton", "SynergyError"]
+__version__ = "0.1.0"
