@@ -61,7 +61,9 @@ def _heel(skeleton: Skeleton, side: str) -> int:
     return j if j is not None else _legs(skeleton)[f"{side} ankle"]
 
 
-def heading(motion: Motion, positions: np.ndarray | None = None, window_s: float = 1.0) -> np.ndarray:
+def heading(
+    motion: Motion, positions: np.ndarray | None = None, window_s: float = 1.0
+) -> np.ndarray:
     """Walking heading per frame, radians, unwrapped, shape (F,).
 
     The body's forward direction is ``cross(left_hip - right_hip, up)`` projected on
@@ -145,8 +147,14 @@ def angles_to_motion(
         rot[:, 0] = axis_angle_matrix("Y", np.asarray(headings, float)) @ rot[:, 0]
     if root_positions is None:
         root_positions = np.zeros((F, 3))
-    return Motion(skeleton, fps, np.asarray(root_positions, float), rot, name=name,
-                  provenance={"source": "synthesised"})
+    return Motion(
+        skeleton,
+        fps,
+        np.asarray(root_positions, float),
+        rot,
+        name=name,
+        provenance={"source": "synthesised"},
+    )
 
 
 def _is_cyclic(motion: Motion) -> bool:
@@ -169,8 +177,11 @@ def _zeni_signal(motion: Motion, positions: np.ndarray, side: str) -> np.ndarray
 
 
 def detect_cycles(
-    motion: Motion, side: str = "right", positions: np.ndarray | None = None,
-    min_period_s: float = 0.5, max_period_s: float = 2.0,
+    motion: Motion,
+    side: str = "right",
+    positions: np.ndarray | None = None,
+    min_period_s: float = 0.5,
+    max_period_s: float = 2.0,
 ) -> list[tuple[int, int]]:
     """Gait cycles as (start_frame, stop_frame), heel strike to heel strike.
 
@@ -190,7 +201,8 @@ def detect_cycles(
     strikes, _ = find_peaks(z, distance=max(1, int(0.8 * min_period_s * fps)), prominence=0.05)
     other = "left" if side == "right" else "right"
     other_strikes, _ = find_peaks(
-        _zeni_signal(motion, p, other), distance=max(1, int(0.8 * min_period_s * fps)),
+        _zeni_signal(motion, p, other),
+        distance=max(1, int(0.8 * min_period_s * fps)),
         prominence=0.05,
     )
     cycles = []
@@ -271,12 +283,21 @@ class CycleSet:
     def style_means(self) -> tuple[list[str], np.ndarray]:
         """Average cycle per style: (styles, array (S, T, D))."""
         styles = list(dict.fromkeys(self.table["style"]))
-        means = np.stack([self.angles[(self.table["style"] == s).to_numpy()].mean(0) for s in styles])
+        means = np.stack(
+            [self.angles[(self.table["style"] == s).to_numpy()].mean(0) for s in styles]
+        )
         return styles, means
 
 
-CYCLE_COLUMNS = ["clip", "style", "start_s", "period_s", "speed_m_s", "turn_rate_deg_s",
-                 "knee_flexion_min_deg"]
+CYCLE_COLUMNS = [
+    "clip",
+    "style",
+    "start_s",
+    "period_s",
+    "speed_m_s",
+    "turn_rate_deg_s",
+    "knee_flexion_min_deg",
+]
 
 
 def cycle_set(motions: dict[str, Motion], T: int = T_DEFAULT, side: str = "right") -> CycleSet:
@@ -311,7 +332,9 @@ def cycle_set(motions: dict[str, Motion], T: int = T_DEFAULT, side: str = "right
             period = (b - a) / motion.fps
             if cyclic:
                 # displacement over one period: the clip's trend per frame times P
-                step = (motion.root_positions[-1] - motion.root_positions[0]) / (motion.n_frames - 1)
+                step = (motion.root_positions[-1] - motion.root_positions[0]) / (
+                    motion.n_frames - 1
+                )
                 disp = step * P
                 turn = (h[-1] - h[0]) / (motion.n_frames - 1) * P
                 knee_min = knee[:P].min(axis=0).mean()
@@ -321,17 +344,19 @@ def cycle_set(motions: dict[str, Motion], T: int = T_DEFAULT, side: str = "right
                 knee_min = knee[a:b].min(axis=0).mean()
             speed = float(np.hypot(disp[0], disp[2]) / period)
             turn_rate = float(np.degrees(turn) / period)
-            rows.append({
-                "clip": clip,
-                "style": label_style(speed, turn_rate, float(knee_min)),
-                "start_s": a / motion.fps,
-                "period_s": period,
-                "speed_m_s": speed,
-                "turn_rate_deg_s": turn_rate,
-                "knee_flexion_min_deg": float(knee_min),
-                "start_frame": a,
-                "stop_frame": b,
-            })
+            rows.append(
+                {
+                    "clip": clip,
+                    "style": label_style(speed, turn_rate, float(knee_min)),
+                    "start_s": a / motion.fps,
+                    "period_s": period,
+                    "speed_m_s": speed,
+                    "turn_rate_deg_s": turn_rate,
+                    "knee_flexion_min_deg": float(knee_min),
+                    "start_frame": a,
+                    "stop_frame": b,
+                }
+            )
             arrays.append(_resample(dof, a, b, T, P))
     if not rows:
         raise SynergyError(f"no gait cycle found in {', '.join(motions) or 'no clips'}")

@@ -50,7 +50,9 @@ def forward_kinematics(
     pos[..., 0, :] = root_positions + offsets[..., 0, :]
     for j in range(1, J):
         p = skeleton.parents[j]
-        pos[..., j, :] = pos[..., p, :] + np.einsum("...ab,...b->...a", glob[..., p, :, :], offsets[..., j, :])
+        pos[..., j, :] = pos[..., p, :] + np.einsum(
+            "...ab,...b->...a", glob[..., p, :, :], offsets[..., j, :]
+        )
         glob[..., j, :, :] = glob[..., p, :, :] @ rotations[..., j, :, :]
     if return_global_rotations:
         return pos, glob

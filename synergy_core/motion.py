@@ -91,7 +91,9 @@ class Motion:
         **kwargs,
     ) -> Motion:
         """Build a motion from rotation vectors of shape (F, J, 3)."""
-        return cls(skeleton, fps, np.asarray(root_positions, float), angles_to_rotations(angles), **kwargs)
+        return cls(
+            skeleton, fps, np.asarray(root_positions, float), angles_to_rotations(angles), **kwargs
+        )
 
     def slice(self, start: int, stop: int) -> Motion:
         """Frames ``start:stop`` as a new motion."""

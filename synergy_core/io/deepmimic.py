@@ -154,5 +154,9 @@ def read_deepmimic(path: str | Path, name: str | None = None) -> Motion:
         root_positions=data[:, 1:4].copy(),
         rotations=rot,
         name=name or path.stem,
-        provenance={"source": str(path), "format": "deepmimic", "loop": str(doc.get("Loop", "none"))},
+        provenance={
+            "source": str(path),
+            "format": "deepmimic",
+            "loop": str(doc.get("Loop", "none")),
+        },
     )
