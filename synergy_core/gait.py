@@ -176,6 +176,21 @@ def _zeni_signal(motion: Motion, positions: np.ndarray, side: str) -> np.ndarray
     return np.sum(rel * fwd, axis=1)
 
 
+MIN_SPEED_M_S = 0.3  # slower than this: not walking
+MIN_PROGRESS = 0.85  # fraction of the path travelled along the heading
+MAX_FOOT_CORRELATION = -0.5  # the two heels must move in anti-phase
+
+
+def _progress(motion: Motion, h: np.ndarray, a: int, b: int) -> tuple[float, float]:
+    """(speed m/s, fraction of the root path along the heading) over frames a..b."""
+    disp = np.diff(motion.root_positions[a : b + 1][:, [0, 2]], axis=0)
+    fwd = np.stack([np.cos(h[a:b]), -np.sin(h[a:b])], axis=1)
+    path = np.linalg.norm(disp, axis=1).sum()
+    if path == 0:
+        return 0.0, 0.0
+    return float(path * motion.fps / (b - a)), float(np.sum(disp * fwd) / path)
+
+
 def detect_cycles(
     motion: Motion,
     side: str = "right",
@@ -190,11 +205,20 @@ def detect_cycles(
     and ``P`` the period in frames; frame indices past the end wrap around.
     For a take, cycles whose period lies outside [min_period_s, max_period_s] or in
     which the other foot does not strike exactly once are dropped (starts, stops,
-    standing).
+    standing), and so are stretches that are not walking or running: slower than
+    ``MIN_SPEED_M_S``, less than ``MIN_PROGRESS`` of the path along the heading, or
+    (cyclic clips) heels not in anti-phase. Dance, crawl or cartwheel clips give none.
     """
     p = motion.positions() if positions is None else positions
+    h = heading(motion, p)
     z = _zeni_signal(motion, p, side)
+    other = "left" if side == "right" else "right"
+    z_other = _zeni_signal(motion, p, other)
     if _is_cyclic(motion):
+        speed, progress = _progress(motion, h, 0, motion.n_frames - 1)
+        anti = np.corrcoef(z, z_other)[0, 1] < MAX_FOOT_CORRELATION
+        if not (anti and speed >= MIN_SPEED_M_S and progress >= MIN_PROGRESS):
+            return []
         P = _period_frames(motion, dof_angles(motion, positions=p))
         return [(int(np.argmax(z[:P])), int(np.argmax(z[:P])) + P)]
     fps = motion.fps
@@ -209,7 +233,9 @@ def detect_cycles(
     for a, b in zip(strikes[:-1], strikes[1:], strict=True):
         period = (b - a) / fps
         n_other = np.count_nonzero((other_strikes > a) & (other_strikes < b))
-        if min_period_s <= period <= max_period_s and n_other == 1:
+        speed, progress = _progress(motion, h, a, b)
+        walking = speed >= MIN_SPEED_M_S and progress >= MIN_PROGRESS
+        if min_period_s <= period <= max_period_s and n_other == 1 and walking:
             cycles.append((int(a), int(b)))
     return cycles
 

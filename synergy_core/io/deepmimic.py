@@ -133,7 +133,9 @@ def read_deepmimic(path: str | Path, name: str | None = None) -> Motion:
     durations = data[:-1, 0]
     if np.any(durations <= 0):
         raise DataFormatError(f"{path}: frame {int(np.argmax(durations <= 0))} has duration <= 0")
-    fps = float(np.round(1.0 / np.median(durations), 6))
+    fps = 1.0 / float(np.median(durations))
+    if abs(fps - round(fps)) < 0.01:  # durations are written with 6 digits: 0.016666 is 60 fps
+        fps = float(round(fps))
 
     skel = deepmimic_skeleton()
     F = data.shape[0]
