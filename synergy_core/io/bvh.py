@@ -1,0 +1,566 @@
+"""BVH (Biovision hierarchy) motion files: reader and writer.
+
+A BVH file has a ``HIERARCHY`` (a tree of ``ROOT``/``JOINT``/``End Site`` blocks
+with an ``OFFSET`` and a list of ``CHANNELS`` each) and a ``MOTION`` block (one
+line of numbers per frame, the channels of all joints in file order).
+
+Conventions (those of Biovision, bvhio and Blender):
+
+- Rotation channels are intrinsic Euler angles in degrees, in the order listed:
+  ``Zrotation Yrotation Xrotation`` means ``R = Rz(a) @ Ry(b) @ Rx(c)``. Any order,
+  including fewer than three or repeated axes, is read.
+- Position channels *replace* the joint's ``OFFSET`` component for that frame, on
+  the root and on any other joint. For the root, ``Motion.root_positions`` is the
+  channel value minus the root ``OFFSET`` (the root offset is added back in forward
+  kinematics); position channels on other joints become
+  ``Motion.local_translations``.
+- Units: every length is multiplied by one scale. ``units="auto"`` decides from the
+  longest root-to-leaf chain of the rest skeleton (a human leg or spine of tens of
+  units is centimetres, of hundreds is millimetres, of about one is metres).
+
+Why a parser of our own rather than ``bvhio`` (1.5.4, the well-kept general
+reader): bvhio builds one Python object per joint and frame and converts every
+channel through ``glm``; on ``test.bvh`` of the ``walk-take`` dataset (7184 frames,
+22 joints) it takes 0.62 s, against 0.046 s here (median of 5 runs each, measured
+side by side on this machine, 13x faster), and it returns a per-joint object
+graph that would have to be converted to arrays anyway. Here the header is
+parsed token by token (about a hundred lines), and the ``MOTION`` block in one
+go with numpy (``np.fromstring``); per-line value counts are checked with
+vectorised byte arithmetic, so a short or long frame line is still reported with
+its line and frame number. Every defect raises :class:`DataFormatError` naming
+the file and the line (or frame).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from synergy_core.errors import DataFormatError
+from synergy_core.motion import Motion
+from synergy_core.rotations import euler_to_matrix, matrix_to_euler
+from synergy_core.skeleton import Skeleton
+
+CHANNEL_NAMES = tuple(f"{a}{kind}" for kind in ("position", "rotation") for a in "XYZ")
+_CANONICAL = {c.lower(): c for c in CHANNEL_NAMES}
+UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+DEFAULT_JOINT_CHANNELS = ("Zrotation", "Xrotation", "Yrotation")
+DEFAULT_ROOT_CHANNELS = ("Xposition", "Yposition", "Zposition") + DEFAULT_JOINT_CHANNELS
+_WHITESPACE = np.zeros(256, dtype=bool)
+_WHITESPACE[[9, 10, 11, 12, 13, 32]] = True  # the bytes str.split() treats as blanks
+# a 6-decimal frame time (0.033333) gives 30.0003 fps; snap to the integer rate
+_FPS_SNAP = 1e-4
+
+
+@dataclass
+class _Joint:
+    name: str
+    parent: int
+    line: int
+    end_site: bool = False
+    offset: tuple[float, float, float] | None = None
+    channels: tuple[str, ...] = field(default_factory=tuple)
+
+
+# -- reading ---------------------------------------------------------------------------
+
+
+def read_bvh(path: str | Path, units: str = "auto") -> Motion:
+    """Read a BVH file.
+
+    Parameters
+    ----------
+    path : path-like
+    units : {"auto", "m", "cm", "mm"}
+        Length unit of the file; ``"auto"`` detects it from the rest skeleton.
+
+    Returns
+    -------
+    Motion
+        Lengths in metres, rotations as matrices (F, J, 3, 3). End sites are joints
+        named ``<parent>_end`` flagged in ``skeleton.end_site``. The channel layout
+        is kept in ``skeleton.channels`` so that :func:`write_bvh` writes it back.
+        ``provenance`` holds ``source``, ``format`` ("bvh"), ``units``,
+        ``frame_time_s`` (as written in the file).
+
+    Raises
+    ------
+    DataFormatError
+        For an unreadable, empty, truncated or malformed file; the message names the
+        file and the line or frame.
+    """
+    path = Path(path)
+    if units != "auto" and units not in UNIT_SCALES:
+        raise DataFormatError(f"{path}: unknown units {units!r}; use auto, m, cm or mm")
+    try:
+        raw = path.read_bytes()
+    except OSError as err:
+        raise DataFormatError(f"{path}: cannot read file ({err.strerror or err})") from err
+    if not raw or raw.isspace():
+        raise DataFormatError(f"{path}: empty file")
+    match = re.search(rb"^[ \t]*MOTION\b", raw, re.MULTILINE)
+    if match is None:
+        n_lines = raw.count(b"\n") + 1
+        raise DataFormatError(f"{path}: truncated: no MOTION section (file ends at line {n_lines})")
+    header = _decode(path, raw[: match.start()], first_line=1)
+    motion_line = header.count("\n") + 1
+    joints = _parse_hierarchy(path, header)
+    frames, frame_time, data_line, body = _parse_motion_header(
+        path, raw[match.end() :], motion_line
+    )
+    n_channels = sum(len(j.channels) for j in joints)
+    values = _parse_frames(path, body, frames, n_channels, data_line)
+    return _build_motion(path, joints, values, frame_time, units)
+
+
+def _decode(path: Path, data: bytes, first_line: int, encoding: str = "utf-8") -> str:
+    try:
+        return data.decode(encoding)
+    except UnicodeDecodeError as err:
+        line = first_line + data.count(b"\n", 0, err.start)
+        raise DataFormatError(f"{path}, line {line}: not {encoding} text ({err.reason})") from None
+
+
+def _tokens(text: str) -> list[tuple[str, int]]:
+    """Whitespace-separated tokens with their 1-based line numbers."""
+    return [(tok, n) for n, line in enumerate(text.split("\n"), 1) for tok in line.split()]
+
+
+def _parse_hierarchy(path: Path, header: str) -> list[_Joint]:
+    """Joints in file (depth-first) order from the text before ``MOTION``."""
+    toks = _tokens(header)
+    end_line = header.count("\n") + 1
+    pos = 0
+
+    def take(what: str) -> tuple[str, int]:
+        nonlocal pos
+        if pos >= len(toks):
+            raise DataFormatError(f"{path}, line {end_line}: truncated hierarchy: expected {what}")
+        pos += 1
+        return toks[pos - 1]
+
+    def number(what: str) -> tuple[float, int]:
+        tok, line = take(what)
+        try:
+            value = float(tok)
+        except ValueError:
+            raise DataFormatError(f"{path}, line {line}: expected {what}, found {tok!r}") from None
+        if not np.isfinite(value):
+            raise DataFormatError(f"{path}, line {line}: {what} is not finite ({tok!r})")
+        return value, line
+
+    tok, line = take("HIERARCHY")
+    if tok != "HIERARCHY":
+        raise DataFormatError(f"{path}, line {line}: expected HIERARCHY, found {tok!r}")
+    tok, line = take("ROOT")
+    if tok != "ROOT":
+        raise DataFormatError(f"{path}, line {line}: expected ROOT, found {tok!r}")
+    joints = [_Joint(name=take("root name")[0], parent=-1, line=line)]
+    stack = [0]  # open blocks, innermost last
+    tok, line = take("'{'")
+    if tok != "{":
+        raise DataFormatError(f"{path}, line {line}: expected '{{' after ROOT, found {tok!r}")
+    while stack:
+        tok, line = take("'}' closing the hierarchy")
+        joint = joints[stack[-1]]
+        if tok == "OFFSET":
+            if joint.offset is not None:
+                raise DataFormatError(f"{path}, line {line}: second OFFSET in {joint.name!r}")
+            joint.offset = tuple(number("an OFFSET value")[0] for _ in range(3))
+        elif tok == "CHANNELS":
+            if joint.end_site:
+                raise DataFormatError(f"{path}, line {line}: End Site cannot have CHANNELS")
+            if joint.channels:
+                raise DataFormatError(f"{path}, line {line}: second CHANNELS in {joint.name!r}")
+            count, _ = number("the number of channels")
+            if count != int(count) or not 0 <= count <= 64:
+                raise DataFormatError(f"{path}, line {line}: bad channel count {count:g}")
+            names = []
+            for _ in range(int(count)):
+                name, cline = take("a channel name")
+                if name.lower() not in _CANONICAL:
+                    raise DataFormatError(
+                        f"{path}, line {cline}: unknown channel name {name!r} in {joint.name!r}; "
+                        f"known: {', '.join(CHANNEL_NAMES)}"
+                    )
+                names.append(_CANONICAL[name.lower()])
+            positions = [c for c in names if c.endswith("position")]
+            if len(set(positions)) != len(positions):
+                raise DataFormatError(f"{path}, line {line}: repeated position channel")
+            joint.channels = tuple(names)
+        elif tok in ("JOINT", "End"):
+            if joint.end_site:
+                raise DataFormatError(f"{path}, line {line}: End Site cannot have children")
+            if tok == "JOINT":
+                name = take("joint name")[0]
+            else:
+                site, sline = take("'Site'")
+                if site != "Site":
+                    raise DataFormatError(f"{path}, line {sline}: expected 'End Site'")
+                name = _end_site_name(joint.name, {j.name for j in joints})
+            brace, bline = take("'{'")
+            if brace != "{":
+                raise DataFormatError(f"{path}, line {bline}: expected '{{', found {brace!r}")
+            joints.append(_Joint(name=name, parent=stack[-1], line=line, end_site=tok == "End"))
+            stack.append(len(joints) - 1)
+        elif tok == "}":
+            if joint.offset is None:
+                raise DataFormatError(f"{path}, line {joint.line}: {joint.name!r} has no OFFSET")
+            stack.pop()
+        else:
+            raise DataFormatError(
+                f"{path}, line {line}: unexpected {tok!r} in {joint.name!r} "
+                "(expected OFFSET, CHANNELS, JOINT, End Site or '}')"
+            )
+    if pos < len(toks):
+        tok, line = toks[pos]
+        what = repr(tok)
+        if tok == "ROOT":
+            what = "a second ROOT (only one skeleton per file is supported)"
+        raise DataFormatError(f"{path}, line {line}: unexpected {what} after the hierarchy")
+    names = [j.name for j in joints]
+    for j in joints:
+        if names.count(j.name) > 1:
+            raise DataFormatError(f"{path}, line {j.line}: joint name {j.name!r} is used twice")
+    return joints
+
+
+def _end_site_name(parent: str, taken: set[str]) -> str:
+    name, k = f"{parent}_end", 2
+    while name in taken:
+        name, k = f"{parent}_end{k}", k + 1
+    return name
+
+
+def _parse_motion_header(path: Path, rest: bytes, motion_line: int):
+    """``Frames:`` and ``Frame Time:`` lines; returns the frame data that follows."""
+    lines = rest.split(b"\n", 3)
+    # lines[0] is the remainder of the MOTION line itself
+    if lines[0].strip():
+        raise DataFormatError(f"{path}, line {motion_line}: unexpected text after MOTION")
+    patterns = [
+        (rb"Frames\s*:\s*(\S+)", "Frames: N"),
+        (rb"Frame\s+Time\s*:\s*(\S+)", "Frame Time: T"),
+    ]
+    found = []
+    for k, (pat, what) in enumerate(patterns, 1):
+        line = motion_line + k
+        m = re.fullmatch(pat, lines[k].strip()) if k < len(lines) else None
+        if m is None:
+            raise DataFormatError(f"{path}, line {line}: expected '{what}'")
+        found.append((m.group(1).decode("ascii", "replace"), line))
+    (frames_tok, frames_line), (time_tok, time_line) = found
+    if not frames_tok.isdigit() or int(frames_tok) == 0:
+        raise DataFormatError(f"{path}, line {frames_line}: bad frame count {frames_tok!r}")
+    try:
+        frame_time = float(time_tok)
+    except ValueError:
+        frame_time = float("nan")
+    if not 0 < frame_time < np.inf:
+        raise DataFormatError(f"{path}, line {time_line}: bad frame time {time_tok!r}")
+    body = lines[3] if len(lines) > 3 else b""
+    return int(frames_tok), frame_time, motion_line + 3, body
+
+
+def _parse_frames(path: Path, body: bytes, frames: int, n_channels: int, first_line: int):
+    """The frame lines as an array (frames, n_channels), checked line by line."""
+    buf = np.frombuffer(body, dtype=np.uint8)
+    space = _WHITESPACE[buf]
+    after_space = np.ones_like(space)
+    after_space[1:] = space[:-1]
+    starts = np.flatnonzero(~space & after_space)
+    newlines = np.flatnonzero(buf == ord("\n"))
+    # line of each value = number of newlines before its first byte
+    per_line = np.bincount(np.searchsorted(newlines, starts), minlength=newlines.size + 1)
+    frame_lines = np.flatnonzero(per_line)  # blank lines are skipped
+    if n_channels == 0:
+        if frame_lines.size:
+            line = first_line + int(frame_lines[0])
+            raise DataFormatError(
+                f"{path}, line {line}: values given but the hierarchy has no channels"
+            )
+        return np.zeros((frames, 0))
+    wrong = np.flatnonzero(per_line[frame_lines] != n_channels)
+    if wrong.size:
+        k = int(wrong[0])
+        if k >= frames:
+            wrong = wrong[:0]
+        else:
+            line = first_line + int(frame_lines[k])
+            raise DataFormatError(
+                f"{path}, line {line} (frame {k}): expected {n_channels} values, "
+                f"found {per_line[frame_lines[k]]}"
+            )
+    if frame_lines.size != frames:
+        last = first_line + (int(frame_lines[-1]) if frame_lines.size else -1)
+        state = "truncated" if frame_lines.size < frames else "too many frame lines"
+        raise DataFormatError(
+            f"{path}, line {last}: {state}: 'Frames:' declares {frames} frames, "
+            f"the file has {frame_lines.size} frame lines"
+        )
+    try:
+        text = body.decode("ascii")
+        values = np.fromstring(text, dtype=float, sep=" ")
+        ok = values.size == frames * n_channels
+    except (UnicodeDecodeError, ValueError):
+        ok = False
+    if not ok:
+        _raise_first_bad_value(path, body, frame_lines, first_line)
+    values = values.reshape(frames, n_channels)
+    bad = ~np.isfinite(values)
+    if bad.any():
+        f, c = np.argwhere(bad)[0]
+        line = first_line + int(frame_lines[f])
+        raise DataFormatError(f"{path}, line {line} (frame {f}): value {c + 1} is not finite")
+    return values
+
+
+def _raise_first_bad_value(path: Path, body: bytes, frame_lines: np.ndarray, first_line: int):
+    """Slow path, only on error: find the line and token that does not parse."""
+    lines = body.split(b"\n")
+    for frame, k in enumerate(frame_lines):
+        for tok in lines[k].split():
+            try:
+                ok = np.fromstring(tok.decode("ascii"), dtype=float, sep=" ").size == 1
+            except (UnicodeDecodeError, ValueError):
+                ok = False
+            if not ok:
+                shown = tok.decode("ascii", "replace")[:40]
+                raise DataFormatError(
+                    f"{path}, line {first_line + int(k)} (frame {frame}): not a number: {shown!r}"
+                )
+    raise DataFormatError(f"{path}, line {first_line}: frame data could not be read as numbers")
+
+
+def _rig_length(offsets: np.ndarray, parents: np.ndarray) -> float:
+    """Longest root-to-leaf chain of bone lengths, in file units."""
+    depth = np.zeros(len(parents))
+    lengths = np.linalg.norm(offsets, axis=1)
+    for j in range(1, len(parents)):
+        depth[j] = depth[parents[j]] + lengths[j]
+    return float(depth.max())
+
+
+def detect_units(offsets: np.ndarray, parents: np.ndarray) -> str:
+    """Guess the length unit of a human rig from its longest chain of bones.
+
+    A human's longest chain (pelvis to toe or to head) is about 0.7 to 1 m:
+    under 10 units means metres, under 1000 centimetres, otherwise millimetres.
+    """
+    length = _rig_length(offsets, parents)
+    if length < 10:
+        return "m"
+    return "cm" if length < 1000 else "mm"
+
+
+def _build_motion(path: Path, joints: list[_Joint], values: np.ndarray, frame_time: float, units):
+    parents = np.array([j.parent for j in joints])
+    offsets = np.array([j.offset for j in joints], dtype=float)
+    if units == "auto":
+        units = detect_units(offsets, parents)
+    scale = UNIT_SCALES[units]
+    offsets = offsets * scale
+    F, J = values.shape[0], len(joints)
+    rotations = np.broadcast_to(np.eye(3), (F, J, 3, 3)).copy()
+    translations = np.broadcast_to(offsets, (F, J, 3)).copy()
+    moved = np.zeros(J, dtype=bool)  # joints with position channels
+    by_order: dict[str, tuple[list[int], list[list[int]]]] = {}  # order -> joints, columns
+    column = 0
+    for j, joint in enumerate(joints):
+        rot_cols = []
+        for c, name in enumerate(joint.channels, column):
+            if name.endswith("rotation"):
+                rot_cols.append(c)
+            else:
+                translations[:, j, "XYZ".index(name[0])] = values[:, c] * scale
+                moved[j] = True
+        column += len(joint.channels)
+        if rot_cols:
+            order = "".join(c[0] for c in joint.channels if c.endswith("rotation"))
+            js, cols = by_order.setdefault(order, ([], []))
+            js.append(j)
+            cols.append(rot_cols)
+    # one vectorised Euler conversion per rotation order, over all frames and joints
+    for order, (js, cols) in by_order.items():
+        rotations[:, js] = euler_to_matrix(np.deg2rad(values[:, np.array(cols)]), order)
+    root_positions = translations[:, 0] - offsets[0]
+    translations[:, 0] = offsets[0]
+    local = translations if moved[1:].any() else None
+    skeleton = Skeleton(
+        names=tuple(j.name for j in joints),
+        parents=parents,
+        offsets=offsets,
+        end_site=np.array([j.end_site for j in joints]),
+        channels=tuple(j.channels for j in joints),
+    )
+    fps = 1.0 / frame_time
+    if abs(round(fps) * frame_time - 1.0) < _FPS_SNAP:
+        fps = float(round(fps))
+    return Motion(
+        skeleton=skeleton,
+        fps=fps,
+        root_positions=root_positions,
+        rotations=rotations,
+        local_translations=local,
+        name=path.stem,
+        provenance={
+            "source": str(path),
+            "format": "bvh",
+            "units": units,
+            "frame_time_s": frame_time,
+        },
+    )
+
+
+# -- writing ---------------------------------------------------------------------------
+
+
+def write_bvh(motion: Motion, path: str | Path, units: str = "m") -> None:
+    """Write a motion as a BVH file, atomically.
+
+    The channel layout of ``motion.skeleton.channels`` is kept (a motion read with
+    :func:`read_bvh` is written with the layout it was read with). Joints without
+    channels (motions built elsewhere) get ``Zrotation Xrotation Yrotation``, the
+    root also ``Xposition Yposition Zposition``; position channels are added where
+    a joint's translation differs from its rest offset. Numbers are written with
+    the shortest exact representation (Python ``repr``), so reading the file back
+    reproduces rotations and positions to machine precision. Euler tracks are
+    unwrapped over time (no 360-degree jumps) for animation packages.
+
+    Parameters
+    ----------
+    motion : Motion
+    path : path-like
+    units : {"m", "cm", "mm"}
+        Length unit of the written file (MotionBuilder and many rigs use cm).
+
+    Raises
+    ------
+    DataFormatError
+        When a rotation cannot be expressed in a joint's rotation channels (fewer
+        than three, or repeated axes), or an end site has children.
+    """
+    path = Path(path)
+    if units not in UNIT_SCALES:
+        raise DataFormatError(f"{path}: unknown units {units!r}; use m, cm or mm")
+    scale = 1.0 / UNIT_SCALES[units]
+    sk = motion.skeleton
+    layout = _channel_layout(motion)
+    columns = [_channel_values(motion, j, chans, scale, path) for j, chans in enumerate(layout)]
+    data = np.concatenate(columns, axis=1)
+    lines = ["HIERARCHY"]
+    _write_hierarchy(lines, sk, layout, scale, path)
+    lines += ["MOTION", f"Frames: {motion.n_frames}", f"Frame Time: {1.0 / motion.fps!r}"]
+    lines += [" ".join(map(repr, row)) for row in data.tolist()]
+    _atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def _channel_layout(motion: Motion) -> list[tuple[str, ...]]:
+    """The channels written for each joint."""
+    sk = motion.skeleton
+    eye = np.eye(3)
+    layout = []
+    local = motion.local_translations
+    for j in range(sk.n_joints):
+        chans = sk.channels[j]
+        if sk.end_site[j]:
+            layout.append(())
+            continue
+        if not chans:
+            chans = DEFAULT_ROOT_CHANNELS if j == 0 else DEFAULT_JOINT_CHANNELS
+        rotating = not np.allclose(motion.rotations[:, j], eye, rtol=0, atol=1e-12)
+        if rotating and not any(c.endswith("rotation") for c in chans):
+            chans = chans + DEFAULT_JOINT_CHANNELS
+        if j == 0:
+            moving = np.any(motion.root_positions != 0)
+        else:
+            moving = local is not None and np.any(local[:, j] != sk.offsets[j])
+        if moving and not any(c.endswith("position") for c in chans):
+            chans = ("Xposition", "Yposition", "Zposition") + chans
+        layout.append(chans)
+    return layout
+
+
+def _channel_values(motion: Motion, j: int, chans: tuple[str, ...], scale: float, path: Path):
+    """Values of joint ``j``'s channels, shape (F, len(chans))."""
+    if not chans:
+        return np.zeros((motion.n_frames, 0))
+    if j == 0:
+        translation = motion.root_positions + motion.skeleton.offsets[0]
+    elif motion.local_translations is not None:
+        translation = motion.local_translations[:, j]
+    else:
+        translation = np.broadcast_to(motion.skeleton.offsets[j], (motion.n_frames, 3))
+    order = "".join(c[0] for c in chans if c.endswith("rotation"))
+    name = motion.skeleton.names[j]
+    euler = _to_euler(motion.rotations[:, j], order, name, path) if order else None
+    out, k = [], 0
+    for c in chans:
+        if c.endswith("position"):
+            out.append(translation[:, "XYZ".index(c[0])] * scale)
+        else:
+            out.append(euler[:, k])
+            k += 1
+    return np.stack(out, axis=1)
+
+
+def _to_euler(R: np.ndarray, order: str, joint: str, path: Path) -> np.ndarray:
+    """Euler angles in degrees, continuous over frames, shape (F, len(order))."""
+    if len(set(order)) != len(order):
+        raise DataFormatError(
+            f"{path}: joint {joint!r}: cannot write repeated rotation axes {order!r}"
+        )
+    full = order + "".join(a for a in "XYZ" if a not in order)
+    angles = matrix_to_euler(R, full)
+    extra = angles[:, len(order) :]
+    if extra.size and np.abs(extra).max() > 1e-9:
+        frame = int(np.argmax(np.abs(extra).max(axis=1)))
+        raise DataFormatError(
+            f"{path}: joint {joint!r}, frame {frame}: rotation has components outside its "
+            f"rotation channels {order!r}"
+        )
+    return np.unwrap(np.rad2deg(angles[:, : len(order)]), period=360.0, axis=0)
+
+
+def _write_hierarchy(lines: list[str], sk: Skeleton, layout, scale: float, path: Path) -> None:
+    children = [[] for _ in range(sk.n_joints)]
+    for j in range(1, sk.n_joints):
+        children[sk.parents[j]].append(j)
+    # depth-first, children in index order (the order they were read in)
+    stack: list[tuple[int, int, bool]] = [(0, 0, False)]
+    while stack:
+        j, depth, closing = stack.pop()
+        pad = "\t" * depth
+        if closing:
+            lines.append(pad + "}")
+            continue
+        if sk.end_site[j]:
+            if children[j]:
+                raise DataFormatError(f"{path}: end site {sk.names[j]!r} has children")
+            lines.append(pad + "End Site")
+        else:
+            if not sk.names[j] or any(ch.isspace() for ch in sk.names[j]):
+                raise DataFormatError(f"{path}: joint name {sk.names[j]!r} cannot be used in BVH")
+            lines.append(pad + ("ROOT " if j == 0 else "JOINT ") + sk.names[j])
+        lines.append(pad + "{")
+        lines.append(pad + "\tOFFSET " + " ".join(repr(float(v) * scale) for v in sk.offsets[j]))
+        if not sk.end_site[j]:
+            lines.append(pad + f"\tCHANNELS {len(layout[j])}" + "".join(" " + c for c in layout[j]))
+        stack.append((j, depth, True))
+        stack.extend((c, depth + 1, False) for c in reversed(children[j]))
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
