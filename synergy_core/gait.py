@@ -177,8 +177,18 @@ def _zeni_signal(motion: Motion, positions: np.ndarray, side: str) -> np.ndarray
 
 
 MIN_SPEED_M_S = 0.3  # slower than this: not walking
-MIN_PROGRESS = 0.85  # fraction of the path travelled along the heading
+MIN_PROGRESS = 0.5  # fraction of the path along the heading (curved walking included)
 MAX_FOOT_CORRELATION = -0.5  # the two heels must move in anti-phase
+MIN_UPRIGHT = 0.75  # pelvis height above the feet / leg length: upright, not crawling
+
+
+def _upright(motion: Motion, positions: np.ndarray, a: int, b: int) -> bool:
+    """Whether the pelvis stays high above the feet (walking, not crawling) in a..b."""
+    legs = _legs(motion.skeleton)
+    off = motion.skeleton.offsets
+    leg = np.linalg.norm(off[legs["right knee"]]) + np.linalg.norm(off[legs["right ankle"]])
+    feet = np.minimum(positions[a:b, legs["left ankle"], 1], positions[a:b, legs["right ankle"], 1])
+    return bool(np.median(positions[a:b, 0, 1] - feet) > MIN_UPRIGHT * leg)
 
 
 def _progress(motion: Motion, h: np.ndarray, a: int, b: int) -> tuple[float, float]:
@@ -206,8 +216,9 @@ def detect_cycles(
     For a take, cycles whose period lies outside [min_period_s, max_period_s] or in
     which the other foot does not strike exactly once are dropped (starts, stops,
     standing), and so are stretches that are not walking or running: slower than
-    ``MIN_SPEED_M_S``, less than ``MIN_PROGRESS`` of the path along the heading, or
-    (cyclic clips) heels not in anti-phase. Dance, crawl or cartwheel clips give none.
+    ``MIN_SPEED_M_S``, less than ``MIN_PROGRESS`` of the path along the heading, pelvis
+    lower than ``MIN_UPRIGHT`` leg lengths above the feet, or (cyclic clips) heels not
+    in anti-phase. Dance, crawl or cartwheel clips give none.
     """
     p = motion.positions() if positions is None else positions
     h = heading(motion, p)
@@ -217,7 +228,8 @@ def detect_cycles(
     if _is_cyclic(motion):
         speed, progress = _progress(motion, h, 0, motion.n_frames - 1)
         anti = np.corrcoef(z, z_other)[0, 1] < MAX_FOOT_CORRELATION
-        if not (anti and speed >= MIN_SPEED_M_S and progress >= MIN_PROGRESS):
+        upright = _upright(motion, p, 0, motion.n_frames)
+        if not (anti and upright and speed >= MIN_SPEED_M_S and progress >= MIN_PROGRESS):
             return []
         P = _period_frames(motion, dof_angles(motion, positions=p))
         return [(int(np.argmax(z[:P])), int(np.argmax(z[:P])) + P)]
@@ -234,7 +246,7 @@ def detect_cycles(
         period = (b - a) / fps
         n_other = np.count_nonzero((other_strikes > a) & (other_strikes < b))
         speed, progress = _progress(motion, h, a, b)
-        walking = speed >= MIN_SPEED_M_S and progress >= MIN_PROGRESS
+        walking = speed >= MIN_SPEED_M_S and progress >= MIN_PROGRESS and _upright(motion, p, a, b)
         if min_period_s <= period <= max_period_s and n_other == 1 and walking:
             cycles.append((int(a), int(b)))
     return cycles
@@ -326,64 +338,82 @@ CYCLE_COLUMNS = [
 ]
 
 
+def _clip_cycles(clip: str, motion: Motion, T: int, side: str) -> tuple[list[dict], list]:
+    """Measured rows and resampled DOF arrays (T, D_all) of one clip's cycles."""
+    p = motion.positions()
+    dof = dof_angles(motion, positions=p)
+    h = heading(motion, p)
+    knee = knee_flexion_deg(motion)
+    cyclic = _is_cyclic(motion)
+    P = _period_frames(motion, dof) if cyclic else None
+    rows, arrays = [], []
+    for a, b in detect_cycles(motion, side, positions=p):
+        period = (b - a) / motion.fps
+        if cyclic:
+            # one cycle: displacement and turn are the clip's trend per frame times P
+            per_frame = 1.0 / (motion.n_frames - 1)
+            disp = (motion.root_positions[-1] - motion.root_positions[0]) * per_frame * P
+            turn = (h[-1] - h[0]) * per_frame * P
+            knee_min = knee[:P].min(axis=0).mean()
+        else:
+            disp = motion.root_positions[b] - motion.root_positions[a]
+            turn = h[b] - h[a]
+            knee_min = knee[a:b].min(axis=0).mean()
+        speed = float(np.hypot(disp[0], disp[2]) / period)
+        turn_rate = float(np.degrees(turn) / period)
+        rows.append(
+            {
+                "clip": clip,
+                "style": label_style(speed, turn_rate, float(knee_min)),
+                "start_s": a / motion.fps,
+                "period_s": period,
+                "speed_m_s": speed,
+                "turn_rate_deg_s": turn_rate,
+                "knee_flexion_min_deg": float(knee_min),
+                "start_frame": a,
+                "stop_frame": b,
+            }
+        )
+        arrays.append(_resample(dof, a, b, T, P))
+    return rows, arrays
+
+
+def cycle_table(motions: dict[str, Motion], side: str = "right") -> pd.DataFrame:
+    """The measured cycles of clips on any rigs (no resampling), one row per cycle."""
+    rows = [r for clip, m in motions.items() for r in _clip_cycles(clip, m, 2, side)[0]]
+    if not rows:
+        raise SynergyError(f"no gait cycle found in {', '.join(motions) or 'no clips'}")
+    return pd.DataFrame(rows)
+
+
 def cycle_set(motions: dict[str, Motion], T: int = T_DEFAULT, side: str = "right") -> CycleSet:
     """Detect, measure, label and resample the gait cycles of several clips.
 
     Parameters
     ----------
     motions : dict
-        Clip name -> Motion; all on the same skeleton.
+        Clip name -> Motion. Clips in which no cycle is found are skipped; clips
+        with cycles must share one skeleton.
     T : int
         Samples per cycle.
 
     Raises
     ------
     SynergyError
-        If the clips use different skeletons or no cycle is found.
+        If the clips with cycles use different skeletons, or no cycle is found.
     """
     rows, arrays = [], []
     skeleton = None
     for clip, motion in motions.items():
+        clip_rows, clip_arrays = _clip_cycles(clip, motion, T, side)
+        if not clip_rows:
+            continue
         if skeleton is None:
             skeleton = motion.skeleton
         elif motion.skeleton.names != skeleton.names:
-            raise SynergyError(f"clip {clip!r} uses another skeleton than the first clip")
-        p = motion.positions()
-        dof = dof_angles(motion, positions=p)
-        h = heading(motion, p)
-        knee = knee_flexion_deg(motion)
-        cyclic = _is_cyclic(motion)
-        P = _period_frames(motion, dof) if cyclic else None
-        for a, b in detect_cycles(motion, side, positions=p):
-            period = (b - a) / motion.fps
-            if cyclic:
-                # displacement over one period: the clip's trend per frame times P
-                step = (motion.root_positions[-1] - motion.root_positions[0]) / (
-                    motion.n_frames - 1
-                )
-                disp = step * P
-                turn = (h[-1] - h[0]) / (motion.n_frames - 1) * P
-                knee_min = knee[:P].min(axis=0).mean()
-            else:
-                disp = motion.root_positions[b] - motion.root_positions[a]
-                turn = h[b] - h[a]
-                knee_min = knee[a:b].min(axis=0).mean()
-            speed = float(np.hypot(disp[0], disp[2]) / period)
-            turn_rate = float(np.degrees(turn) / period)
-            rows.append(
-                {
-                    "clip": clip,
-                    "style": label_style(speed, turn_rate, float(knee_min)),
-                    "start_s": a / motion.fps,
-                    "period_s": period,
-                    "speed_m_s": speed,
-                    "turn_rate_deg_s": turn_rate,
-                    "knee_flexion_min_deg": float(knee_min),
-                    "start_frame": a,
-                    "stop_frame": b,
-                }
-            )
-            arrays.append(_resample(dof, a, b, T, P))
+            raise SynergyError(f"clip {clip!r} uses another skeleton than the clips before it")
+        rows += clip_rows
+        arrays += clip_arrays
     if not rows:
         raise SynergyError(f"no gait cycle found in {', '.join(motions) or 'no clips'}")
     angles = np.stack(arrays)

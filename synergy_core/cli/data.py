@@ -92,17 +92,17 @@ def _info(args) -> int:
 
 
 def _cycles(args) -> int:
-    from synergy_core.gait import CYCLE_COLUMNS, cycle_set
+    from synergy_core.gait import CYCLE_COLUMNS, cycle_table
     from synergy_core.io import load_source
     from synergy_core.motion import Motion
 
     clips = {n: c for n, c in load_source(args.source).items() if isinstance(c, Motion)}
-    cs = cycle_set(clips)
+    table = cycle_table(clips)
     with atomic_path(args.out) as tmp:
-        cs.table[CYCLE_COLUMNS].to_csv(tmp, index=False)
-    summary = cs.table.groupby("style").agg(
+        table[CYCLE_COLUMNS].to_csv(tmp, index=False)
+    summary = table.groupby("style").agg(
         cycles=("clip", "size"), period_s=("period_s", "mean"), speed_m_s=("speed_m_s", "mean")
     )
     print(summary.round(3).to_string())
-    print(f"{len(cs.table)} cycles written to {args.out}")
+    print(f"{len(table)} cycles in {table['clip'].nunique()} clips written to {args.out}")
     return 0
