@@ -51,6 +51,8 @@ _CANONICAL = {c.lower(): c for c in CHANNEL_NAMES}
 UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 DEFAULT_JOINT_CHANNELS = ("Zrotation", "Xrotation", "Yrotation")
 DEFAULT_ROOT_CHANNELS = ("Xposition", "Yposition", "Zposition") + DEFAULT_JOINT_CHANNELS
+# no bone is longer than 1e9 units (1000 km in mm); larger offsets are corrupt
+_MAX_HEADER_NUMBER = 1e9
 _WHITESPACE = np.zeros(256, dtype=bool)
 _WHITESPACE[[9, 10, 11, 12, 13, 32]] = True  # the bytes str.split() treats as blanks
 # a 6-decimal frame time (0.033333) gives 30.0003 fps; snap to the integer rate
@@ -150,8 +152,8 @@ def _parse_hierarchy(path: Path, header: str) -> list[_Joint]:
             value = float(tok)
         except ValueError:
             raise DataFormatError(f"{path}, line {line}: expected {what}, found {tok!r}") from None
-        if not np.isfinite(value):
-            raise DataFormatError(f"{path}, line {line}: {what} is not finite ({tok!r})")
+        if not abs(value) <= _MAX_HEADER_NUMBER:
+            raise DataFormatError(f"{path}, line {line}: {what} is out of range ({tok!r})")
         return value, line
 
     tok, line = take("HIERARCHY")
