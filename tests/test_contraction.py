@@ -151,3 +151,22 @@ def test_bad_input():
         sup_lambda_max_js(numerical_jacobian(hopf, 1.0), [(1.0, 0.0)])
     with pytest.raises(ContractionError, match="square"):
         lambda2(np.ones(3))
+
+
+def test_cli_prints_the_bound_as_json_and_text(capsys, tmp_path):
+    import json
+
+    from synergy_core.cli import main
+
+    assert main(["contraction", "--topology", "ring", "--n", "8", "--k", "0.3", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["holds"] is False
+    assert out["lambda2"] == pytest.approx(2 * (1 - np.cos(2 * np.pi / 8)))
+    assert out["bound"] == pytest.approx(1 / out["lambda2"])
+    path = tmp_path / "graph.csv"
+    np.savetxt(path, adjacency("star", 5), delimiter=",")
+    assert main(["contraction", "--adjacency", str(path), "--k", "1.5"]) == 0
+    text = capsys.readouterr().out
+    assert "custom coupling of 5 hopf" in text and "guaranteed: yes" in text
+    assert main(["contraction", "--adjacency", str(tmp_path / "none.csv"), "--k", "1"]) == 2
+    assert "does not exist" in capsys.readouterr().err

@@ -65,8 +65,9 @@ def test_leader_sets_the_slowest_rate():
 
 
 def test_reduced_sweep_slopes_follow_the_theory():
-    res = sweep(["all-to-all", "chain", "ring"], [4, 8], [1.2, 2.0], k_mode="bound",
-                n_sims=12, processes=2)
+    res = sweep(
+        ["all-to-all", "chain", "ring"], [4, 8], [1.2, 2.0], k_mode="bound", n_sims=12, processes=2
+    )
     assert list(res.rates.columns) == RATE_COLUMNS
     assert len(res.rates) == 12
     s = res.slopes.set_index(["topology", "n"])
@@ -80,10 +81,12 @@ def test_reduced_sweep_slopes_follow_the_theory():
 
 
 def test_dask_sweep_matches_the_local_one():
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster:
-        remote = sweep(["ring"], [5], [0.9, 1.5], n_sims=6, duration_s=8.0,
-                       scheduler=cluster.scheduler_address)
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        remote = sweep(
+            ["ring"], [5], [0.9, 1.5], n_sims=6, duration_s=8.0, scheduler=cluster.scheduler_address
+        )
     local = sweep(["ring"], [5], [0.9, 1.5], n_sims=6, duration_s=8.0, processes=1)
     pd.testing.assert_frame_equal(remote.rates, local.rates)
 
@@ -95,3 +98,25 @@ def test_bad_sweep_input():
         sweep(["ring"], [5], [1.0], alpha=2.0, k_mode="bound")
     with pytest.raises(ConvergenceError, match="n_sims"):
         run("ring", 5, 1.0, n_sims=0)
+
+
+def test_cli_sweep_writes_tables_and_figures(tmp_path, capsys):
+    from synergy_core.cli import main
+
+    out = tmp_path / "sweep"
+    argv = ["convergence", "--sweep", "--topologies", "all-to-all,star", "--n", "3..4",
+            "--k-over-bound", "1.2,2", "--n-sims", "4", "--processes", "1", "--out", str(out)]
+    assert main(argv) == 0
+    rates = pd.read_csv(out / "rates.csv")
+    assert {"topology", "n", "k", "alpha", "rate_measured", "rate_theory",
+            "offset_time_s"} <= set(rates.columns)
+    assert len(rates) == 8
+    slopes = pd.read_csv(out / "slopes.csv")
+    assert {"topology", "n", "slope_measured", "slope_theory"} <= set(slopes.columns)
+    assert len(slopes) == 4
+    for name in ("dispersion.png", "offset.png", "rate_vs_k.png", "slope_vs_n.png"):
+        assert (out / name).stat().st_size > 1000
+    assert not list(out.glob(".*tmp"))
+    assert main(["convergence", "--sweep", "--n", "3", "--k", "1", "--out", str(out),
+                 "--topologies", "grid"]) == 2
+    assert "unknown ['grid']" in capsys.readouterr().err

@@ -1,0 +1,98 @@
+"""``synergy contraction``: the synchronisation bound of a coupling graph (DESIGN.md 6).
+
+Example::
+
+    synergy contraction --topology ring --n 8 --k 0.3
+    synergy contraction --topology all-to-all --n 4 --k 0.2 --alpha 0.25 --json
+    synergy contraction --adjacency graph.csv --k 1.5 --oscillator vdp --omega0 6.28
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from synergy_core.contraction import VDP_DEFAULTS, ContractionReport, analyse
+from synergy_core.coupling import TOPOLOGIES, CouplingError
+
+
+def _load_adjacency(path: str) -> np.ndarray:
+    """An adjacency matrix from a text file (comma or whitespace separated) or ``.npy``."""
+    p = Path(path)
+    if not p.is_file():
+        raise CouplingError(f"adjacency file {path} does not exist")
+    try:
+        if p.suffix == ".npy":
+            return np.load(p, allow_pickle=False)
+        return np.loadtxt(p, delimiter="," if p.suffix == ".csv" else None, ndmin=2)
+    except ValueError as err:
+        raise CouplingError(f"adjacency file {path}: not a numeric matrix ({err})") from err
+
+
+def format_report(report: ContractionReport) -> str:
+    """Human-readable summary of a contraction analysis."""
+    leader = f", alpha = {report.alpha:g}" if report.alpha > 0 else ""
+    lines = [
+        f"{report.topology} coupling of {report.n} {report.oscillator} oscillators, "
+        f"k = {report.k:g}{leader}",
+        f"  lambda2(L)             = {report.lambda2:.6g}",
+        f"  coupling eigenvalue mu = {report.coupling_eigenvalue:.6g} 1/s",
+        f"  sup lambda_max(J_s)    = {report.sup_lambda_max:.6g} 1/s",
+        f"  bound: k > {report.bound:.6g}   margin k - bound = {report.margin:.6g}",
+        f"  guaranteed rate        = {report.guaranteed_rate:.6g} 1/s",
+        f"  synchronisation guaranteed: {'yes' if report.holds else 'NO'}",
+    ]
+    if report.leader_lock is not None:
+        lines.append(f"  lock onto the leader guaranteed: {'yes' if report.leader_lock else 'no'}")
+    if not report.holds:
+        lines.append("warning: the couplings violate the sufficient contraction bound")
+    return "\n".join(lines)
+
+
+def _json_safe(d: dict) -> dict:
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
+
+
+def _run(args: argparse.Namespace) -> int:
+    if (args.topology is None) == (args.adjacency is None):
+        raise CouplingError("give exactly one of --topology (with --n) or --adjacency FILE")
+    if args.topology is not None and args.n is None:
+        raise CouplingError(f"--topology {args.topology} needs --n")
+    topology = args.topology if args.topology is not None else _load_adjacency(args.adjacency)
+    params = None
+    if args.oscillator == "vdp":
+        params = {"zeta": args.zeta, "a": args.a, "omega0": args.omega0}
+    report = analyse(topology, args.n, args.k, args.alpha, args.oscillator, params)
+    if args.json:
+        print(json.dumps(_json_safe(report.as_dict())))
+    else:
+        print(format_report(report))
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``contraction`` subcommand."""
+    p = subparsers.add_parser(
+        "contraction",
+        help="contraction bound of a coupling graph (lambda2, bound, margin, rate)",
+        description="Sufficient condition for global exponential synchronisation of "
+        "coupled oscillators, mu = lambda_min(V(kL + alpha B)V^T) > sup lambda_max(J_s) "
+        "(thesis 2.15, 2.28, 2.34).",
+    )
+    p.add_argument("--topology", choices=sorted(TOPOLOGIES), help="named coupling graph")
+    p.add_argument("--n", type=int, help="number of coupled avatars (leader not counted)")
+    p.add_argument("--adjacency", metavar="FILE", help="user adjacency matrix (.csv, .txt, .npy)")
+    p.add_argument("--k", type=float, required=True, help="coupling gain, 1/s")
+    p.add_argument("--alpha", type=float, default=0.0, help="leader gain, 1/s (default 0)")
+    p.add_argument("--oscillator", choices=["hopf", "vdp"], default="hopf")
+    p.add_argument("--zeta", type=float, default=VDP_DEFAULTS["zeta"], help="Van der Pol zeta")
+    p.add_argument("--a", type=float, default=VDP_DEFAULTS["a"], help="Van der Pol a")
+    p.add_argument(
+        "--omega0", type=float, default=VDP_DEFAULTS["omega0"], help="Van der Pol omega0, rad/s"
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_run)
