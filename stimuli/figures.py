@@ -1,0 +1,176 @@
+"""What is rendered: joint positions of N avatars over F frames, whatever their source.
+
+Sources: a :class:`~synergy_core.motion.Motion` (original motion capture or a
+synthesised one), several motions side by side, a crowd run file written by
+``synergy simulate`` (``run.npz``), a motion file (BVH, DeepMimic) or a dataset clip
+``dataset:clip`` such as ``deepmimic:humanoid3d_walk``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from synergy_core.errors import DataFormatError
+from synergy_core.motion import Motion
+from synergy_core.skeleton import Skeleton
+
+RUN_KEYS = ("positions", "parents", "joint_names", "fps")
+
+
+@dataclass(frozen=True)
+class Figures:
+    """Joint trajectories of a group of avatars sharing one rig.
+
+    Parameters
+    ----------
+    positions : ndarray, shape (F, N, J, 3)
+        World joint positions, metres, y up.
+    parents : ndarray of int, shape (J,)
+        Parent of each joint, -1 for the root.
+    names : tuple of str, length J
+        Joint names (used for capsule radii and point-light marker rules).
+    fps : float
+        Frame rate, Hz.
+    """
+
+    positions: np.ndarray
+    parents: np.ndarray
+    names: tuple[str, ...]
+    fps: float
+
+    def __post_init__(self) -> None:
+        pos = np.asarray(self.positions, float)
+        if pos.ndim != 4 or pos.shape[-1] != 3:
+            raise DataFormatError(f"positions must have shape (F, N, J, 3), got {pos.shape}")
+        parents = np.asarray(self.parents, int)
+        if parents.shape != (pos.shape[2],) or len(self.names) != pos.shape[2]:
+            raise DataFormatError(
+                f"{pos.shape[2]} joints in positions but {parents.shape[0]} parents and "
+                f"{len(self.names)} names"
+            )
+        if not np.all(np.isfinite(pos)):
+            raise DataFormatError("positions contain NaN or infinite values")
+        if not self.fps > 0:
+            raise DataFormatError(f"fps must be positive, got {self.fps}")
+        object.__setattr__(self, "positions", pos)
+        object.__setattr__(self, "parents", parents)
+        object.__setattr__(self, "names", tuple(self.names))
+
+    @property
+    def n_frames(self) -> int:
+        return self.positions.shape[0]
+
+    @property
+    def n_avatars(self) -> int:
+        return self.positions.shape[1]
+
+    @property
+    def duration_s(self) -> float:
+        return self.n_frames / self.fps
+
+    def skeleton(self) -> Skeleton:
+        """A skeleton with this rig's names and parents, offsets from the first frame.
+
+        Offsets are in world axes (the first posture taken as the rest pose); enough for
+        name-based rules such as point-light marker sets.
+        """
+        p0 = self.positions[0, 0]
+        offsets = np.zeros_like(p0)
+        offsets[1:] = p0[1:] - p0[self.parents[1:]]
+        offsets[0] = p0[0]
+        return Skeleton(self.names, self.parents, offsets)
+
+    @classmethod
+    def from_motions(cls, motions: list[Motion], spacing_m: float = 0.0) -> Figures:
+        """Avatars from motions of the same rig, trimmed to the shortest.
+
+        ``spacing_m`` > 0 places them side by side along x, centred on the origin.
+        """
+        if not motions:
+            raise DataFormatError("no motions to render")
+        rig = motions[0].skeleton
+        for m in motions[1:]:
+            if m.skeleton.names != rig.names:
+                raise DataFormatError(f"motion {m.name!r} has another rig than {motions[0].name!r}")
+        F = min(m.n_frames for m in motions)
+        pos = np.stack([m.positions()[:F] for m in motions], axis=1)
+        shift = (np.arange(len(motions)) - (len(motions) - 1) / 2.0) * spacing_m
+        pos[..., 0] += shift[None, :, None]
+        return cls(pos, rig.parents, rig.names, motions[0].fps)
+
+    @classmethod
+    def from_run(cls, path: str | Path) -> Figures:
+        """Read a crowd run file (``run.npz`` of ``synergy simulate``)."""
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                missing = [k for k in RUN_KEYS if k not in z.files]
+                if missing:
+                    raise DataFormatError(
+                        f"{path}: run file lacks the key(s) {', '.join(missing)}; "
+                        f"expected {', '.join(RUN_KEYS)}"
+                    )
+                return cls(
+                    z["positions"],
+                    z["parents"],
+                    tuple(str(n) for n in z["joint_names"]),
+                    float(z["fps"]),
+                )
+        except (OSError, ValueError) as err:
+            raise DataFormatError(f"{path}: not a readable run file ({err})") from err
+
+    def repeated(self, n_frames: int) -> Figures:
+        """Loop a periodic clip to ``n_frames`` frames (or trim it).
+
+        Each repetition continues from where the previous one ended: it is shifted in
+        the floor plane by the clip's root displacement per period, so a single gait
+        cycle becomes continuous walking. The last frame of the clip is taken to be
+        the first frame of the next cycle.
+        """
+        F = self.n_frames
+        if n_frames <= F:
+            return Figures(self.positions[:n_frames], self.parents, self.names, self.fps)
+        period = F - 1
+        if period < 1:
+            raise DataFormatError("a one-frame clip cannot be looped")
+        step = self.positions[-1, :, 0, :] - self.positions[0, :, 0, :]  # (N, 3)
+        step[:, 1] = 0.0
+        t = np.arange(n_frames)
+        cycle, k = np.divmod(t, period)
+        pos = self.positions[k] + cycle[:, None, None, None] * step[None, :, None, :]
+        return Figures(pos, self.parents, self.names, self.fps)
+
+
+def load_figures(spec: str | Path) -> Figures:
+    """Figures from a run file, a motion file or ``dataset:clip``.
+
+    Parameters
+    ----------
+    spec : str or path
+        ``run.npz`` (crowd run), ``*.bvh`` / DeepMimic ``*.txt`` (one motion), or
+        ``dataset:clip`` (e.g. ``deepmimic:humanoid3d_walk``).
+    """
+    text = str(spec)
+    path = Path(text)
+    if path.suffix.lower() == ".npz":
+        return Figures.from_run(path)
+    if path.exists():
+        from synergy_core.io import read_motion
+
+        return Figures.from_motions([read_motion(path)])
+    if ":" in text:
+        from synergy_core.datasets import load_dataset
+
+        dataset, clip = text.split(":", 1)
+        clips = load_dataset(dataset)
+        if clip not in clips:
+            raise DataFormatError(
+                f"{text}: dataset {dataset!r} has no clip {clip!r}; clips: {', '.join(clips)}"
+            )
+        return Figures.from_motions([clips[clip]])
+    raise DataFormatError(
+        f"{text}: neither a file nor dataset:clip (e.g. deepmimic:humanoid3d_walk)"
+    )

@@ -1,0 +1,345 @@
+"""Render figures to frames: shaded puppets (pyrender) or point-light dots (numpy).
+
+The avatar renderer draws the whole crowd as ONE mesh primitive with per-vertex
+colours, so a frame costs one draw call (plus the floor) whatever the number of
+avatars, and the only per-frame Python work is one broadcast expression for all
+capsule vertices (``stimuli.puppet``) and one buffer upload.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from stimuli.camera import CameraRig, project
+from stimuli.figures import Figures
+from stimuli.pointlight import CONDITIONS, apply_condition, draw_dots, invert
+from stimuli.puppet import Puppet
+from synergy_core.errors import SynergyError
+
+MODES = ("avatar", "pointlight")
+
+#: Avatar colours (RGB 0..1), cycled over the avatars.
+PALETTE = (
+    (0.85, 0.33, 0.20),
+    (0.20, 0.47, 0.80),
+    (0.30, 0.70, 0.35),
+    (0.90, 0.70, 0.15),
+    (0.60, 0.35, 0.75),
+    (0.15, 0.70, 0.70),
+    (0.85, 0.45, 0.65),
+    (0.55, 0.55, 0.55),
+)
+
+
+class RenderError(SynergyError, ValueError):
+    """Impossible render settings."""
+
+
+@dataclass(frozen=True)
+class Look:
+    """How figures look.
+
+    Parameters
+    ----------
+    mode : {"avatar", "pointlight"}
+    condition : str
+        Point-light condition (``stimuli.pointlight.CONDITIONS``); avatars accept
+        ``upright`` and ``inverted``.
+    dot_radius_px : float
+        Point-light dot radius, pixels.
+    colours : tuple of RGB tuples, optional
+        Avatar colours (0..1), cycled over avatars; default ``PALETTE``.
+    floor, shadows : bool
+        Draw a floor plane (y = 0) / directional-light shadows (avatar mode).
+    light_intensity : float
+        Directional light intensity (pyrender units).
+    ambient : float
+        Ambient light level, 0..1.
+    background : RGB tuple
+        Background colour of avatar scenes, 0..1 (point-light displays are black).
+    antialias : {"msaa", "none"}
+        ``msaa``: pyrender's 4x multisampled framebuffer (smooth edges; on the CPU
+        rasteriser it costs 2 to 3 times the frame time); ``none``: one sample per pixel.
+    supersample : int
+        Further anti-aliasing by rendering ``supersample`` times larger and averaging
+        blocks (works on every platform, OSMesa included).
+    segments : int
+        Subdivisions around each capsule.
+    """
+
+    mode: str = "avatar"
+    condition: str = "upright"
+    dot_radius_px: float = 3.0
+    colours: tuple[tuple[float, float, float], ...] = PALETTE
+    floor: bool = True
+    shadows: bool = False
+    light_intensity: float = 3.0
+    ambient: float = 0.35
+    background: tuple[float, float, float] = (0.62, 0.66, 0.70)
+    antialias: str = "msaa"
+    supersample: int = 1
+    segments: int = 12
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise RenderError(f"mode must be one of {MODES}, got {self.mode!r}")
+        allowed = CONDITIONS if self.mode == "pointlight" else ("upright", "inverted")
+        if self.condition not in allowed:
+            raise RenderError(
+                f"condition {self.condition!r} is not available in {self.mode} mode; use {allowed}"
+            )
+        if self.antialias not in ("msaa", "none"):
+            raise RenderError(f"antialias must be 'msaa' or 'none', got {self.antialias!r}")
+        if self.supersample < 1 or self.segments < 4 or self.segments % 2:
+            raise RenderError("supersample must be >= 1 and segments an even number >= 4")
+        if self.dot_radius_px <= 0 or not self.colours:
+            raise RenderError("dot_radius_px must be positive and colours non-empty")
+
+
+class AvatarRenderer:
+    """Offscreen renderer of a crowd of puppets sharing one rig.
+
+    Parameters
+    ----------
+    puppet : Puppet
+    n_avatars : int
+    width, height : int
+        Output size in pixels.
+    rig_projection : Projection
+        Camera lens.
+    look : Look
+    bounds : ndarray, shape (2, 3)
+        Box (min, max corners, metres) that holds the figures in every frame; the floor
+        spans it plus a margin, and the shadow camera is fitted to it.
+    """
+
+    def __init__(self, puppet, n_avatars, width, height, projection, look, bounds):
+        from stimuli.backend import offscreen_renderer, pyrender_module
+
+        pyrender = pyrender_module()
+        self.puppet, self.n_avatars, self.look = puppet, n_avatars, look
+        self.width, self.height = width, height
+        s = look.supersample
+        self._renderer = offscreen_renderer(width * s, height * s)
+        self._scene = pyrender.Scene(
+            bg_color=[*look.background, 1.0], ambient_light=[look.ambient] * 3
+        )
+        n_verts = n_avatars * puppet.n_bones * len(puppet.template[0])
+        colours = np.ones((n_avatars, n_verts // n_avatars, 4), np.float32)
+        rgb = np.array([look.colours[i % len(look.colours)] for i in range(n_avatars)])
+        colours[..., :3] = rgb[:, None, :]
+        colours = colours.reshape(-1, 4)
+        # Interleaved vertex buffer in pyrender's layout: position, normal, colour.
+        self._buffer = np.zeros((n_verts, 10), np.float32)
+        self._buffer[:, 6:] = colours
+        material = pyrender.MetallicRoughnessMaterial(
+            baseColorFactor=[1.0, 1.0, 1.0, 1.0], metallicFactor=0.0, roughnessFactor=0.8
+        )
+        self._primitive = pyrender.Primitive(
+            positions=np.zeros((n_verts, 3), np.float32),
+            normals=np.tile(np.float32([0, 1, 0]), (n_verts, 1)),
+            color_0=colours,
+            indices=puppet.faces(n_avatars),
+            material=material,
+        )
+        crowd = pyrender.Mesh([self._primitive])
+        # pyrender 0.1.45 computes mesh bounds with np.infty (gone in NumPy 2): give them.
+        crowd._bounds = np.asarray(bounds, float)
+        self._scene.add(crowd)
+        if look.floor:
+            self._scene.add(_floor_mesh(pyrender, bounds))
+        light_pose = np.eye(4)
+        light_pose[:3, :3] = _rotation_towards(np.array([-0.4, -1.0, -0.6]))
+        self._scene.add(pyrender.DirectionalLight(intensity=look.light_intensity), pose=light_pose)
+        self._camera_node = self._scene.add(
+            projection.pyrender_camera(width, height), pose=np.eye(4)
+        )
+        self._flags = pyrender.RenderFlags.SHADOWS_DIRECTIONAL if look.shadows else 0
+        if look.antialias == "none":
+            single_sample_framebuffer(self._renderer, self._scene)
+
+    def render(self, positions: np.ndarray, camera_pose: np.ndarray) -> np.ndarray:
+        """One frame.
+
+        Parameters
+        ----------
+        positions : ndarray, shape (N, J, 3)
+            Joint positions of every avatar, metres.
+        camera_pose : ndarray, shape (4, 4)
+            Camera-to-world transform.
+
+        Returns
+        -------
+        ndarray, shape (height, width, 3), uint8
+        """
+        verts, normals = self.puppet.vertices(positions)
+        self._buffer[:, 0:3] = verts
+        self._buffer[:, 3:6] = normals
+        self._upload()
+        self._scene.set_pose(self._camera_node, camera_pose)
+        color, _ = self._renderer.render(self._scene, flags=self._flags)
+        return _downsample(color, self.look.supersample)
+
+    def _upload(self) -> None:
+        """Send the vertex buffer to the GPU.
+
+        Until pyrender has created the buffers (first render) the data goes through
+        the primitive's attributes; afterwards each frame overwrites the existing
+        vertex buffer in place with ``glBufferSubData`` instead of rebuilding the mesh.
+        It relies on pyrender 0.1.45's ``Primitive._buffers`` (vertex buffer first,
+        interleaved as above).
+        """
+        prim = self._primitive
+        if not prim._in_context():
+            prim.positions = self._buffer[:, 0:3]
+            prim.normals = self._buffer[:, 3:6]
+            return
+        from OpenGL.GL import GL_ARRAY_BUFFER, glBindBuffer, glBufferSubData
+
+        self._renderer._platform.make_current()
+        glBindBuffer(GL_ARRAY_BUFFER, prim._buffers[0])
+        glBufferSubData(GL_ARRAY_BUFFER, 0, self._buffer.nbytes, self._buffer)
+        glBindBuffer(GL_ARRAY_BUFFER, 0)
+
+    def close(self) -> None:
+        self._renderer.delete()
+
+    def __enter__(self) -> AvatarRenderer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def single_sample_framebuffer(renderer, scene) -> None:
+    """Turn off the 4x multisampling of a pyrender ``OffscreenRenderer``.
+
+    pyrender 0.1.45 always renders into a 4-sample framebuffer; after one render has
+    created it, its two renderbuffers are re-allocated with 0 samples (a plain buffer).
+    """
+    from OpenGL.GL import (
+        GL_DEPTH_COMPONENT24,
+        GL_RENDERBUFFER,
+        GL_RGBA,
+        glBindRenderbuffer,
+        glRenderbufferStorageMultisample,
+    )
+
+    renderer.render(scene)
+    inner = renderer._renderer
+    renderer._platform.make_current()
+    w, h = inner._main_fb_dims
+    for buffer, fmt in ((inner._main_cb_ms, GL_RGBA), (inner._main_db_ms, GL_DEPTH_COMPONENT24)):
+        glBindRenderbuffer(GL_RENDERBUFFER, buffer)
+        glRenderbufferStorageMultisample(GL_RENDERBUFFER, 0, fmt, w, h)
+    glBindRenderbuffer(GL_RENDERBUFFER, 0)
+    renderer._platform.make_uncurrent()
+
+
+def _rotation_towards(direction: np.ndarray) -> np.ndarray:
+    """Rotation whose -z axis points along ``direction`` (pyrender lights shine along -z)."""
+    back = -direction / np.linalg.norm(direction)
+    right = np.cross([0.0, 1.0, 0.0], back)
+    right /= np.linalg.norm(right)
+    return np.stack([right, np.cross(back, right), back], axis=1)
+
+
+def _floor_mesh(pyrender, bounds: np.ndarray, margin_m: float = 3.0):
+    """A grey floor quad at y = 0 under ``bounds`` (2, 3) plus ``margin_m`` on each side."""
+    (x0, _, z0), (x1, _, z1) = bounds[0] - margin_m, bounds[1] + margin_m
+    positions = np.array([[x0, 0, z0], [x0, 0, z1], [x1, 0, z1], [x1, 0, z0]], np.float32)
+    normals = np.tile(np.float32([0, 1, 0]), (4, 1))
+    material = pyrender.MetallicRoughnessMaterial(
+        baseColorFactor=[0.78, 0.78, 0.76, 1.0], metallicFactor=0.0, roughnessFactor=1.0
+    )
+    prim = pyrender.Primitive(
+        positions=positions,
+        normals=normals,
+        indices=np.array([[0, 1, 2], [0, 2, 3]], np.uint32),
+        material=material,
+    )
+    mesh = pyrender.Mesh([prim])
+    mesh._bounds = np.array([[x0, 0.0, z0], [x1, 0.0, z1]])
+    return mesh
+
+
+def _downsample(image: np.ndarray, factor: int) -> np.ndarray:
+    """Average ``factor`` x ``factor`` pixel blocks (supersampling anti-aliasing)."""
+    if factor == 1:
+        return np.ascontiguousarray(image[..., :3])
+    H, W = image.shape[0] // factor, image.shape[1] // factor
+    blocks = image[..., :3].reshape(H, factor, W, factor, 3).astype(np.float32)
+    return np.round(blocks.mean(axis=(1, 3))).astype(np.uint8)
+
+
+def figure_bounds(positions: np.ndarray, radius_m: float) -> np.ndarray:
+    """Box (2, 3) around all joint positions (..., 3), grown by the capsule radius."""
+    flat = positions.reshape(-1, 3)
+    return np.stack([flat.min(axis=0) - radius_m, flat.max(axis=0) + radius_m])
+
+
+def point_light_markers(figures: Figures) -> np.ndarray:
+    """Point-light marker trajectories (F, N, M, 3) of the standard marker set.
+
+    Markers (head, shoulders, elbows, wrists, hips, knees, ankles) come from
+    :func:`synergy_core.markers.point_light_set`, mapped to the rig by name rules.
+    """
+    from synergy_core.markers import point_light_set
+
+    return point_light_set(figures.skeleton()).positions(figures.positions)
+
+
+def render_frames(
+    figures: Figures,
+    rig: CameraRig,
+    width: int,
+    height: int,
+    look: Look,
+    seed: int = 0,
+    period_s: float | None = None,
+) -> Iterator[np.ndarray]:
+    """Frames of a clip, one (height, width, 3) uint8 image per frame of ``figures``.
+
+    Parameters
+    ----------
+    figures : Figures
+    rig : CameraRig
+        Camera motion; its poses are computed from the unmodified joint positions,
+        so every condition of a stimulus set is framed identically.
+    width, height : int
+    look : Look
+    seed : int
+        Seed of the random scrambling (point-light ``spatial`` and ``phase``).
+    period_s : float, optional
+        Gait-cycle period for phase scrambling; estimated from the dots if omitted.
+    """
+    if width < 16 or height < 16:
+        raise RenderError(f"image size {width}x{height} is too small (at least 16x16)")
+    poses = rig.poses(figures.positions, figures.fps, width, height)
+    if look.mode == "pointlight":
+        rng = np.random.default_rng(seed)
+        markers = apply_condition(
+            point_light_markers(figures), look.condition, rng, figures.fps, period_s
+        )
+        pixels = project(markers, poses, rig.projection, width, height)  # (F, N, M, 2)
+        for f in range(figures.n_frames):
+            yield draw_dots(pixels[f].reshape(-1, 2), width, height, look.dot_radius_px)
+        return
+    positions = invert(figures.positions) if look.condition == "inverted" else figures.positions
+    puppet = Puppet.from_rest(
+        figures.parents, figures.names, figures.positions[0, 0], look.segments
+    )
+    with AvatarRenderer(
+        puppet,
+        figures.n_avatars,
+        width,
+        height,
+        rig.projection,
+        look,
+        figure_bounds(positions, float(puppet.radii.max())),
+    ) as renderer:
+        for f in range(figures.n_frames):
+            yield renderer.render(positions[f], poses[f])
