@@ -26,12 +26,30 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     bench = sub.add_parser("bench", help="benchmarks (speed and memory targets)")
     bench_sub = bench.add_subparsers(dest="benchmark", metavar="BENCHMARK")
-    for ep in sorted(entry_points(group="synergy.commands"), key=lambda e: e.name):
-        ep.load()(sub)
-    for ep in sorted(entry_points(group="synergy.benchmarks"), key=lambda e: e.name):
-        ep.load()(bench_sub)
+    for group, target in (("synergy.commands", sub), ("synergy.benchmarks", bench_sub)):
+        for ep in sorted(entry_points(group=group), key=lambda e: e.name):
+            try:
+                register = ep.load()
+            except ImportError as err:
+                _unavailable(target, ep.name, err)
+                continue
+            register(target)
     bench.set_defaults(func=lambda args: bench.print_help() or 0)
     return parser
+
+
+def _unavailable(sub: argparse._SubParsersAction, name: str, err: ImportError) -> None:
+    """A command whose module cannot be imported: it explains why when it is run.
+
+    One broken or missing optional part never takes the other commands down.
+    """
+    p = sub.add_parser(name, help=f"(unavailable: {err})", add_help=False)
+    p.add_argument("rest", nargs=argparse.REMAINDER)
+
+    def explain(args) -> int:
+        raise SynergyError(f"'{name}' is unavailable: {err}")
+
+    p.set_defaults(func=explain)
 
 
 def main(argv: list[str] | None = None) -> int:
