@@ -1,0 +1,522 @@
+"""Navigation dynamics of walking avatars (thesis 5.2.1, DESIGN.md 5).
+
+Each avatar i at floor position p_i steers its heading phi_i by
+
+    dphi_i/dt = g_goal h_goal + g_avoid sum_j h_avoid(i, j) + g_pred sum_j h_pcoll(i, j)   (5.7)
+
+    h_goal  = -sin(phi_i - phi_goal)                                                    (5.8)
+    h_avoid = sin(phi_i - phi_ij) exp(-(phi_ij - phi_i)^2 / (2 s_phi^2))
+                                  exp(-d_ij^2 / (2 s_d^2))                              (5.9)
+    phi_ij  = bearing of d_ij = p_j - p_i                                               (5.10)
+    h_pcoll = the same repeller at the predicted point of closest approach              (5.11)
+
+The thesis combines the three terms linearly; the gains g are that linear
+combination (all 1 in eq. 5.7 as printed). Obstacles j are the other avatars and
+static columns (distance measured to the column surface). A repeller is zero where
+the obstacle is behind (|phi_ij - phi_i| >= pi/2) or far (beyond 4 m for h_avoid,
+8 m for h_pcoll). Neighbour pairs come from :class:`scipy.spatial.cKDTree` within
+the 8 m cut-off; every term is evaluated for all pairs at once.
+
+Two additions make crowds collision- and deadlock-free (not in the thesis, which
+steers only): a walking-speed control that slows an avatar with another avatar in
+its lane ahead (:func:`speed_factor`), with the goal term weighted by that speed,
+and sliding contact along columns (:meth:`Columns.slide`).
+
+The heading the navigation dynamics produce is low-pass filtered with a time
+constant of one step cycle before the avatar walks along it, and the filtered
+turning rate ``dphi/dt`` drives the morph between straight and turning walks
+(:func:`turn_morph`, DESIGN.md 3).
+
+Conventions: floor points are ``(x, z)`` in metres (y is up). A heading phi is a yaw
+about +y; the walking direction is ``(sin phi, cos phi)`` in ``(x, z)``, so phi = 0
+walks along +z and phi > 0 turns towards +x (the avatar's left).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from synergy_core.errors import ConfigError
+
+
+def wrap_angle(angle: np.ndarray) -> np.ndarray:
+    """Wrap angles in radians into [-pi, pi)."""
+    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def heading_vector(phi: np.ndarray) -> np.ndarray:
+    """Unit walking direction ``(sin phi, cos phi)`` in the floor plane, shape (..., 2)."""
+    phi = np.asarray(phi, dtype=float)
+    return np.stack([np.sin(phi), np.cos(phi)], axis=-1)
+
+
+def bearing(d: np.ndarray) -> np.ndarray:
+    """Heading angle (radians) that points along the floor vectors ``d`` (..., 2); eq. 5.10."""
+    d = np.asarray(d, dtype=float)
+    return np.arctan2(d[..., 0], d[..., 1])
+
+
+@dataclass(frozen=True)
+class NavigationParams:
+    """Constants of the navigation dynamics (thesis 5.2.1).
+
+    Parameters
+    ----------
+    sigma_phi : float
+        Angular width s_phi of a repeller, radians (thesis: pi/6).
+    sigma_d : float
+        Distance scale s_d of a repeller, metres (thesis: 1.5 to 2).
+    avoid_range_m : float
+        Distance beyond which h_avoid is zero (thesis: 4 m).
+    predict_range_m : float
+        Distance beyond which h_pcoll is zero, and the neighbour-search radius (8 m).
+    gain_goal, gain_avoid, gain_predict : float
+        Linear weights of the three terms of eq. 5.7, in rad/s.
+    max_turn_rate : float
+        Largest turning rate |dphi/dt| an avatar walks, rad/s; it gives the turning
+        morph weight eta = 1 (DESIGN.md 3).
+    body_radius_m : float
+        Radius of an avatar's footprint, metres; column distances are measured from
+        the column surface minus this radius.
+    stop_distance_m, slow_distance_m : float
+        Walking-speed control (not in eq. 5.7, which steers only): an avatar slows
+        linearly from full speed when another avatar in its lane ahead (lateral
+        offset below two body radii) is ``slow_distance_m`` ahead, to a stop at
+        ``stop_distance_m``; near columns see :meth:`Columns.slide`.
+        It also slows linearly within ``slow_distance_m`` of its goal, so that the
+        lagging heading cannot orbit the goal.
+    pass_bias : float
+        Passing-side convention (not in the thesis), radians: an obstacle's bearing is
+        taken as ``pass_bias`` further to the left, so two avatars meeting exactly
+        head-on both turn right, and an avatar facing a column straight on passes it
+        on the right, instead of deadlocking (the repeller is zero at zero offset).
+    """
+
+    sigma_phi: float = np.pi / 6
+    sigma_d: float = 1.5
+    avoid_range_m: float = 4.0
+    predict_range_m: float = 8.0
+    gain_goal: float = 3.0
+    gain_avoid: float = 3.0
+    gain_predict: float = 3.0
+    max_turn_rate: float = 1.5
+    body_radius_m: float = 0.25
+    stop_distance_m: float = 0.7
+    slow_distance_m: float = 2.0
+    pass_bias: float = 0.15
+
+    def __post_init__(self) -> None:
+        for name in ("sigma_phi", "sigma_d", "avoid_range_m", "predict_range_m", "max_turn_rate"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ConfigError(f"navigation.{name} must be a positive number, got {value!r}")
+        if not self.slow_distance_m > self.stop_distance_m:
+            raise ConfigError(
+                f"navigation.slow_distance_m ({self.slow_distance_m!r}) must exceed "
+                f"navigation.stop_distance_m ({self.stop_distance_m!r})"
+            )
+        for name in ("gain_goal", "gain_avoid", "gain_predict", "body_radius_m", "stop_distance_m",
+                     "pass_bias"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ConfigError(f"navigation.{name} must be a non-negative number, got {value!r}")
+
+
+def goal_term(phi: np.ndarray, positions: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """Goal-finding term h_goal = -sin(phi_i - phi_goal), eq. 5.8.
+
+    Parameters
+    ----------
+    phi : ndarray, shape (N,)
+        Headings, radians.
+    positions, goals : ndarray, shape (N, 2)
+        Floor positions and goals ``(x, z)`` in metres; a goal of NaN gives 0.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        Turning rate contribution, rad/s per unit gain.
+    """
+    h = -np.sin(phi - bearing(goals - positions))
+    return np.where(np.isnan(h), 0.0, h)
+
+
+def repeller(
+    phi: np.ndarray,
+    phi_obstacle: np.ndarray,
+    distance: np.ndarray,
+    params: NavigationParams,
+    cutoff_m: float,
+    half_width: np.ndarray | float = 0.0,
+) -> np.ndarray:
+    """The repeller of eqs. 5.9 and 5.11 for arrays of (avatar, obstacle) pairs.
+
+    Parameters
+    ----------
+    phi : ndarray, shape (P,)
+        Heading of the avatar of each pair, radians.
+    phi_obstacle : ndarray, shape (P,)
+        Bearing phi_ij of the obstacle from the avatar, radians.
+    distance : ndarray, shape (P,)
+        Distance d_ij, metres.
+    params : NavigationParams
+    cutoff_m : float
+        Distance beyond which the repeller is zero.
+    half_width : float or ndarray, shape (P,)
+        Angular half-size of the obstacle seen from the avatar, radians, added to
+        s_phi (the thesis treats obstacles as points; a wide column close by must
+        repel over its whole width, else the goal term holds the avatar against it).
+
+    Returns
+    -------
+    ndarray, shape (P,)
+        ``sin(phi_i - phi_ij) exp(-(phi_ij-phi_i)^2/(2 s^2)) exp(-d^2/(2 s_d^2))`` with
+        ``s = s_phi + half_width``, zero for ``|phi_ij - phi_i| >= pi/2`` or ``d > cutoff_m``.
+    """
+    delta = wrap_angle(phi_obstacle - phi)
+    width = params.sigma_phi + np.asarray(half_width)
+    h = (
+        np.sin(-delta)
+        * np.exp(-(delta**2) / (2.0 * width**2))
+        * np.exp(-(distance**2) / (2.0 * params.sigma_d**2))
+    )
+    return np.where((np.abs(delta) < np.pi / 2) & (distance <= cutoff_m), h, 0.0)
+
+
+def angular_half_width(radius: np.ndarray | float, distance: np.ndarray) -> np.ndarray:
+    """Half the angle (radians) a disc of ``radius`` subtends at ``distance`` (centres, m)."""
+    return np.arcsin(np.clip(radius / np.maximum(distance, 1e-9), 0.0, 1.0))
+
+
+def neighbour_pairs(positions: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Ordered pairs (i, j), i != j, of avatars closer than ``radius`` (cKDTree).
+
+    Parameters
+    ----------
+    positions : ndarray, shape (N, 2)
+    radius : float
+        Metres.
+
+    Returns
+    -------
+    i, j : ndarray of int, shape (P,)
+        Both orders of every unordered pair.
+    """
+    pairs = cKDTree(positions).query_pairs(radius, output_type="ndarray")
+    return np.concatenate([pairs[:, 0], pairs[:, 1]]), np.concatenate([pairs[:, 1], pairs[:, 0]])
+
+
+def avoid_avatars(
+    phi: np.ndarray, positions: np.ndarray, i: np.ndarray, j: np.ndarray, params: NavigationParams
+) -> np.ndarray:
+    """sum_j h_avoid(i, j) over neighbour avatars, eq. 5.9 (with ``pass_bias``); shape (N,)."""
+    d = positions[j] - positions[i]
+    dist = np.linalg.norm(d, axis=-1)
+    h = repeller(
+        phi[i], bearing(d) + params.pass_bias, dist, params, params.avoid_range_m,
+        angular_half_width(2 * params.body_radius_m, dist),
+    )
+    return np.bincount(i, weights=h, minlength=len(phi))
+
+
+def predict_collisions(
+    phi: np.ndarray,
+    positions: np.ndarray,
+    velocities: np.ndarray,
+    i: np.ndarray,
+    j: np.ndarray,
+    params: NavigationParams,
+) -> np.ndarray:
+    """sum_j h_pcoll(i, j), the predictive avoidance term of eq. 5.11; shape (N,).
+
+    Straight-line prediction: with d_ij = p_j - p_i and v_ij = v_j - v_i the two
+    approach only if ``v_ij . d_ij < 0``; the closest approach comes after
+    ``tau = -(v_ij . d_ij) / (v_ij . v_ij)`` with miss distance ``|d_ij + v_ij tau|``.
+    The repeller sits at j's predicted position ``p_j + v_j tau`` (its bearing from
+    i, plus ``pass_bias``), weighted by the miss distance; zero for pairs not approaching.
+    """
+    d = positions[j] - positions[i]
+    v = velocities[j] - velocities[i]
+    vd = np.einsum("pa,pa->p", v, d)
+    vv = np.einsum("pa,pa->p", v, v)
+    approaching = (vd < 0) & (vv > 1e-12)
+    tau = np.where(approaching, -vd / np.where(vv > 1e-12, vv, 1.0), 0.0)
+    miss = np.linalg.norm(d + v * tau[:, None], axis=-1)
+    ahead = d + velocities[j] * tau[:, None]
+    h = repeller(phi[i], bearing(ahead) + params.pass_bias, miss, params, params.predict_range_m)
+    return np.bincount(i, weights=np.where(approaching, h, 0.0), minlength=len(phi))
+
+
+def lane_clearance(phi: np.ndarray, d: np.ndarray, lane_half_width) -> np.ndarray:
+    """Distance ahead to obstacles in the walking lane, for (avatar, obstacle) pairs.
+
+    Parameters
+    ----------
+    phi : ndarray, shape (P,)
+        Walked heading of the avatar, radians.
+    d : ndarray, shape (P, 2)
+        Obstacle position relative to the avatar, metres.
+    lane_half_width : float or ndarray, shape (P,)
+        Obstacles with a lateral offset beyond this are not in the lane, metres.
+
+    Returns
+    -------
+    ndarray, shape (P,)
+        Forward distance for obstacles ahead and in the lane, ``inf`` otherwise.
+    """
+    e = heading_vector(phi)
+    ahead = np.einsum("pa,pa->p", d, e)
+    lateral = np.abs(d[:, 0] * e[:, 1] - d[:, 1] * e[:, 0])
+    return np.where((ahead > 0) & (lateral < lane_half_width), ahead, np.inf)
+
+
+def speed_factor(clearance: np.ndarray, params: NavigationParams) -> np.ndarray:
+    """Walking-speed scale in [0, 1] from the clearance ahead (m): 1 beyond
+    ``slow_distance_m``, 0 below ``stop_distance_m``, linear between."""
+    span = params.slow_distance_m - params.stop_distance_m
+    return np.clip((clearance - params.stop_distance_m) / span, 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class Columns:
+    """Static cylindrical obstacles standing on the floor.
+
+    Parameters
+    ----------
+    centres : ndarray, shape (C, 2)
+        ``(x, z)`` in metres.
+    radii : ndarray, shape (C,)
+        Metres.
+    """
+
+    centres: np.ndarray
+    radii: np.ndarray
+
+    def __post_init__(self) -> None:
+        centres = np.asarray(self.centres, dtype=float).reshape(-1, 2)
+        radii = np.broadcast_to(np.asarray(self.radii, dtype=float), (len(centres),)).copy()
+        if np.any(radii <= 0):
+            raise ConfigError("column radii must be positive")
+        object.__setattr__(self, "centres", centres)
+        object.__setattr__(self, "radii", radii)
+        object.__setattr__(self, "_tree", cKDTree(centres) if len(centres) else None)
+
+    def __len__(self) -> int:
+        return len(self.centres)
+
+    def surface_distance(self, positions: np.ndarray) -> np.ndarray:
+        """Distance from each point (N, 2) to the nearest column surface, metres; (N,)."""
+        if not len(self):
+            return np.full(len(positions), np.inf)
+        d = np.linalg.norm(positions[:, None, :] - self.centres[None], axis=-1) - self.radii
+        return d.min(axis=1)
+
+    def near(
+        self, positions: np.ndarray, params: NavigationParams
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(avatar, column) pairs within the avoidance range of the surface.
+
+        Returns
+        -------
+        i, c : ndarray of int, shape (P,)
+            Avatar and column index.
+        d : ndarray, shape (P, 2)
+            Column centre relative to the avatar, metres.
+        gap : ndarray, shape (P,)
+            Distance from the avatar's footprint to the column surface, metres (>= 0).
+        """
+        if not len(self):
+            return np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2)), np.zeros(0)
+        reach = params.avoid_range_m + params.body_radius_m + float(self.radii.max())
+        pairs = cKDTree(positions).sparse_distance_matrix(self._tree, reach, output_type="ndarray")
+        i, c = pairs["i"].astype(int), pairs["j"].astype(int)
+        d = self.centres[c] - positions[i]
+        gap = np.maximum(np.linalg.norm(d, axis=-1) - self.radii[c] - params.body_radius_m, 0.0)
+        return i, c, d, gap
+
+    def avoid(self, phi: np.ndarray, positions: np.ndarray, params: NavigationParams) -> np.ndarray:
+        """sum over columns of h_avoid, eq. 5.9, with d = distance to the surface; (N,)."""
+        i, c, d, gap = self.near(positions, params)
+        reach = self.radii[c] + params.body_radius_m
+        h = repeller(
+            phi[i], bearing(d) + params.pass_bias, gap, params, params.avoid_range_m,
+            angular_half_width(reach, np.linalg.norm(d, axis=-1)),
+        )
+        return np.bincount(i, weights=h, minlength=len(phi))
+
+    def slide(
+        self, positions: np.ndarray, velocities: np.ndarray, params: NavigationParams
+    ) -> np.ndarray:
+        """Velocities with the part towards a close column removed (sliding contact).
+
+        The heading dynamics alone have a local minimum where a goal lies behind a
+        column: the goal term holds the avatar against the column while the repeller,
+        cut off at pi/2, cannot turn it past tangential. Within ``stop_distance_m`` of
+        a surface the inward velocity component is scaled down linearly, to zero at
+        contact, so the avatar slides around the column instead of entering it.
+
+        Parameters
+        ----------
+        positions, velocities : ndarray, shape (N, 2)
+            Metres and m/s.
+        params : NavigationParams
+
+        Returns
+        -------
+        ndarray, shape (N, 2)
+        """
+        i, c, d, gap = self.near(positions, params)
+        close = gap < params.stop_distance_m
+        i, d, gap = i[close], d[close], gap[close]
+        n = d / np.linalg.norm(d, axis=-1, keepdims=True)
+        inward = np.maximum(np.einsum("pa,pa->p", velocities[i], n), 0.0)
+        block = inward * (1.0 - gap / params.stop_distance_m)
+        out = velocities.copy()
+        np.add.at(out, i, -block[:, None] * n)
+        return out
+
+
+def turn_morph(turn_rate: np.ndarray, max_turn_rate: float) -> tuple[np.ndarray, np.ndarray]:
+    """Turning morph weight and side from the heading rate (DESIGN.md 3, thesis 5.2.1.2).
+
+    Parameters
+    ----------
+    turn_rate : ndarray, shape (N,)
+        Filtered dphi/dt, rad/s.
+    max_turn_rate : float
+        Rate that gives eta = 1, rad/s.
+
+    Returns
+    -------
+    eta : ndarray, shape (N,)
+        ``|dphi/dt| / max_turn_rate`` clipped to [0, 1]: 0 walks straight, 1 is the
+        turning walk.
+    left : ndarray of bool, shape (N,)
+        True where the avatar turns left (dphi/dt > 0), False for right.
+    """
+    return np.clip(np.abs(turn_rate) / max_turn_rate, 0.0, 1.0), turn_rate > 0
+
+
+class Navigator:
+    """Heading dynamics of N avatars with goals, columns and each other (eqs. 5.7-5.11).
+
+    Holds the navigation heading (the variable of eq. 5.7) and the walked heading
+    (the navigation heading low-pass filtered over one step cycle). Positions are
+    owned by the caller (:class:`synergy_core.crowd.Crowd`), which walks each avatar
+    along its walked heading.
+
+    Parameters
+    ----------
+    headings : ndarray, shape (N,)
+        Initial headings, radians.
+    goals : ndarray, shape (N, 2)
+        Goal per avatar, ``(x, z)`` metres; NaN rows have no goal term.
+    params : NavigationParams
+    columns : Columns, optional
+    goal_radius_m : float
+        An avatar closer than this to its goal has reached it.
+    """
+
+    def __init__(
+        self,
+        headings: np.ndarray,
+        goals: np.ndarray,
+        params: NavigationParams | None = None,
+        columns: Columns | None = None,
+        goal_radius_m: float = 0.5,
+    ) -> None:
+        self.params = params or NavigationParams()
+        self.heading = np.array(headings, dtype=float)
+        self.nav_heading = self.heading.copy()
+        self.goals = np.array(goals, dtype=float).reshape(len(self.heading), 2)
+        self.columns = columns or Columns(np.zeros((0, 2)), np.zeros(0))
+        self.goal_radius_m = float(goal_radius_m)
+        self.turn_rate = np.zeros_like(self.heading)
+        self.speed = np.ones_like(self.heading)
+
+    def reached(self, positions: np.ndarray) -> np.ndarray:
+        """Bool (N,): within ``goal_radius_m`` of the goal (False without a goal)."""
+        dist = np.linalg.norm(self.goals - positions, axis=-1)
+        return np.where(np.isnan(dist), False, dist < self.goal_radius_m)
+
+    def heading_rate(
+        self, positions: np.ndarray, velocities: np.ndarray, pairs: tuple[np.ndarray, np.ndarray]
+    ) -> np.ndarray:
+        """Right-hand side dphi/dt of eq. 5.7 at the navigation headings; (N,) rad/s.
+
+        ``pairs`` are the neighbour pairs (i, j) from :func:`neighbour_pairs`. The goal
+        term is weighted by the avatar's last lane speed factor (:meth:`speed_scale`):
+        an avatar stopped by another in its lane lets the repellers turn it aside
+        instead of being held face to face by its goal (a standing deadlock).
+        """
+        p = self.params
+        phi = self.nav_heading
+        i, j = pairs
+        return (
+            p.gain_goal * self.speed * goal_term(phi, positions, self.goals)
+            + p.gain_avoid
+            * (avoid_avatars(phi, positions, i, j, p) + self.columns.avoid(phi, positions, p))
+            + p.gain_predict * predict_collisions(phi, positions, velocities, i, j, p)
+        )
+
+    def speed_scale(
+        self, positions: np.ndarray, pairs: tuple[np.ndarray, np.ndarray]
+    ) -> np.ndarray:
+        """Walking-speed factor in [0, 1] from the clearance ahead (:func:`speed_factor`)
+        along the walked headings, slowed near the goal and 0 once it is reached; (N,)."""
+        p = self.params
+        i, j = pairs
+        clear = np.full(len(self.heading), np.inf)
+        ahead = lane_clearance(self.heading[i], positions[j] - positions[i], 2 * p.body_radius_m)
+        np.minimum.at(clear, i, ahead)
+        self.speed = speed_factor(clear, p)
+        to_goal = np.linalg.norm(self.goals - positions, axis=-1)
+        arrive = np.clip(np.nan_to_num(to_goal, nan=np.inf) / p.slow_distance_m, 0.0, 1.0)
+        return np.where(self.reached(positions), 0.0, self.speed * arrive)
+
+    def velocities(
+        self, positions: np.ndarray, speed: np.ndarray | float, pairs: tuple[np.ndarray, np.ndarray]
+    ) -> np.ndarray:
+        """Floor velocities (N, 2), m/s: ``speed`` (m/s) along the walked headings,
+        scaled by :meth:`speed_scale` and sliding along close columns."""
+        v = (speed * self.speed_scale(positions, pairs))[:, None] * heading_vector(self.heading)
+        return self.columns.slide(positions, v, self.params)
+
+    def step(
+        self,
+        positions: np.ndarray,
+        velocities: np.ndarray,
+        dt: float,
+        step_period_s: np.ndarray | float,
+        pairs: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> np.ndarray:
+        """Advance the headings by one step of ``dt`` seconds (forward Euler).
+
+        Parameters
+        ----------
+        positions, velocities : ndarray, shape (N, 2)
+            Current floor positions (m) and velocities (m/s).
+        dt : float
+            Seconds.
+        step_period_s : ndarray, shape (N,) or float
+            Time constant of the heading low-pass filter (one step cycle), seconds.
+        pairs : (i, j), optional
+            Neighbour pairs within ``predict_range_m``; searched here when omitted.
+
+        Returns
+        -------
+        ndarray, shape (N,)
+            Walked headings after the step, radians.
+        """
+        if pairs is None:
+            pairs = neighbour_pairs(positions, self.params.predict_range_m)
+        rate = self.heading_rate(positions, velocities, pairs)
+        self.nav_heading = wrap_angle(self.nav_heading + dt * rate)
+        lag = wrap_angle(self.nav_heading - self.heading)
+        limit = self.params.max_turn_rate
+        self.turn_rate = np.clip(lag / np.asarray(step_period_s, dtype=float), -limit, limit)
+        self.heading = wrap_angle(self.heading + dt * self.turn_rate)
+        return self.heading
