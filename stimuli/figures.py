@@ -122,6 +122,24 @@ class Figures:
         except (OSError, ValueError) as err:
             raise DataFormatError(f"{path}: not a readable run file ({err})") from err
 
+    def resampled(self, fps: float) -> Figures:
+        """The same clip at another frame rate, by linear interpolation of positions.
+
+        The new clip covers the same time span ``[0, (F - 1) / self.fps]``.
+        """
+        if not fps > 0:
+            raise DataFormatError(f"fps must be positive, got {fps}")
+        if np.isclose(fps, self.fps, rtol=1e-9, atol=0.0):
+            return self
+        t_end = (self.n_frames - 1) / self.fps
+        t = np.arange(int(np.floor(t_end * fps + 1e-9)) + 1) / fps
+        x = t * self.fps
+        i0 = np.clip(np.floor(x).astype(int), 0, max(self.n_frames - 2, 0))
+        frac = (x - i0)[:, None, None, None]
+        i1 = np.minimum(i0 + 1, self.n_frames - 1)
+        pos = (1.0 - frac) * self.positions[i0] + frac * self.positions[i1]
+        return Figures(pos, self.parents, self.names, fps)
+
     def repeated(self, n_frames: int) -> Figures:
         """Loop a periodic clip to ``n_frames`` frames (or trim it).
 

@@ -86,7 +86,8 @@ def estimate_period(markers: np.ndarray, fps: float, min_period_s: float = 0.4) 
     Returns
     -------
     float
-        The lag of the highest autocorrelation peak beyond ``min_period_s``.
+        The shortest lag beyond ``min_period_s`` whose autocorrelation peak reaches 90 %
+        of the highest peak (multiples of the period peak about as high).
     """
     F = markers.shape[0]
     relative = markers - _centre(markers)
@@ -100,7 +101,11 @@ def estimate_period(markers: np.ndarray, fps: float, min_period_s: float = 0.4) 
         raise PointLightError(
             f"a clip of {F} frames at {fps:g} fps is too short to estimate a gait period"
         )
-    lag = lo + int(np.argmax(ac[lo:hi]))
+    seg = ac[lo - 1 : hi + 1]
+    peaks = lo + np.flatnonzero((seg[1:-1] >= seg[:-2]) & (seg[1:-1] >= seg[2:]))
+    if len(peaks) == 0:
+        raise PointLightError("the dots' motion has no periodicity; give the gait period")
+    lag = peaks[np.argmax(ac[peaks] >= 0.9 * ac[peaks].max())]
     return lag / fps
 
 

@@ -32,6 +32,8 @@ PALETTE = (
     (0.85, 0.45, 0.65),
     (0.55, 0.55, 0.55),
 )
+#: Direction the key light shines in (world frame): from above, front-left.
+LIGHT_DIRECTION = np.array([-0.4, -1.0, -0.6])
 
 
 class RenderError(SynergyError, ValueError):
@@ -152,7 +154,7 @@ class AvatarRenderer:
         if look.floor:
             self._scene.add(_floor_mesh(pyrender, bounds))
         light_pose = np.eye(4)
-        light_pose[:3, :3] = _rotation_towards(np.array([-0.4, -1.0, -0.6]))
+        light_pose[:3, :3] = _rotation_towards(LIGHT_DIRECTION)
         self._scene.add(pyrender.DirectionalLight(intensity=look.light_intensity), pose=light_pose)
         self._camera_node = self._scene.add(
             projection.pyrender_camera(width, height), pose=np.eye(4)
