@@ -27,9 +27,10 @@ constant of one step cycle before the avatar walks along it, and the filtered
 turning rate ``dphi/dt`` drives the morph between straight and turning walks
 (:func:`turn_morph`, DESIGN.md 3).
 
-Conventions: floor points are ``(x, z)`` in metres (y is up). A heading phi is a yaw
-about +y; the walking direction is ``(sin phi, cos phi)`` in ``(x, z)``, so phi = 0
-walks along +z and phi > 0 turns towards +x (the avatar's left).
+Conventions (those of :func:`synergy_core.gait.heading`): floor points are ``(x, z)``
+in metres (y is up). A heading phi is the yaw about +y of a body that faces +x at
+phi = 0; the walking direction is ``(cos phi, -sin phi)`` in ``(x, z)``, and a left
+turn increases phi.
 """
 
 from __future__ import annotations
@@ -48,15 +49,15 @@ def wrap_angle(angle: np.ndarray) -> np.ndarray:
 
 
 def heading_vector(phi: np.ndarray) -> np.ndarray:
-    """Unit walking direction ``(sin phi, cos phi)`` in the floor plane, shape (..., 2)."""
+    """Unit walking direction ``(cos phi, -sin phi)`` in the ``(x, z)`` floor plane; (..., 2)."""
     phi = np.asarray(phi, dtype=float)
-    return np.stack([np.sin(phi), np.cos(phi)], axis=-1)
+    return np.stack([np.cos(phi), -np.sin(phi)], axis=-1)
 
 
 def bearing(d: np.ndarray) -> np.ndarray:
     """Heading angle (radians) that points along the floor vectors ``d`` (..., 2); eq. 5.10."""
     d = np.asarray(d, dtype=float)
-    return np.arctan2(d[..., 0], d[..., 1])
+    return np.arctan2(-d[..., 1], d[..., 0])
 
 
 @dataclass(frozen=True)

@@ -25,15 +25,15 @@ P = NavigationParams()
 def test_heading_and_bearing_are_inverse():
     phi = np.linspace(-3.0, 3.0, 13)
     assert np.allclose(bearing(heading_vector(phi)), phi)
-    # phi = 0 walks along +z, phi = pi/2 along +x (y up, yaw convention)
-    assert np.allclose(heading_vector([0.0, np.pi / 2]), [[0, 1], [1, 0]], atol=1e-12)
+    # phi = 0 walks along +x, phi = pi/2 along -z (yaw about +y, as gait.heading)
+    assert np.allclose(heading_vector([0.0, np.pi / 2]), [[1, 0], [0, -1]], atol=1e-12)
 
 
 def test_goal_term_turns_towards_the_goal():
     pos = np.zeros((3, 2))
-    goals = np.array([[1.0, 1.0], [-1.0, 1.0], [np.nan, np.nan]])
+    goals = np.array([[1.0, -1.0], [1.0, 1.0], [np.nan, np.nan]])
     h = goal_term(np.zeros(3), pos, goals)
-    assert h[0] > 0 and h[1] < 0 and h[2] == 0  # goal to the left (+x): turn left
+    assert h[0] > 0 and h[1] < 0 and h[2] == 0  # goal to the left (-z): turn left
     assert np.isclose(h[0], np.sin(np.pi / 4))
 
 
@@ -60,7 +60,7 @@ def test_neighbour_pairs_match_brute_force():
 
 
 def test_predictive_term_only_for_approaching_pairs():
-    pos = np.array([[0.0, 0.0], [0.5, 6.0]])
+    pos = np.array([[0.0, 0.0], [6.0, -0.5]])
     phi = np.array([0.0, np.pi])
     approach = heading_vector(phi)  # walking towards each other
     i, j = neighbour_pairs(pos, 8.0)
