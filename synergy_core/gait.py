@@ -215,10 +215,11 @@ def detect_cycles(
     and ``P`` the period in frames; frame indices past the end wrap around.
     For a take, cycles whose period lies outside [min_period_s, max_period_s] or in
     which the other foot does not strike exactly once are dropped (starts, stops,
-    standing), and so are stretches that are not walking or running: slower than
-    ``MIN_SPEED_M_S``, less than ``MIN_PROGRESS`` of the path along the heading, pelvis
-    lower than ``MIN_UPRIGHT`` leg lengths above the feet, or (cyclic clips) heels not
-    in anti-phase. Dance, crawl or cartwheel clips give none.
+    standing), and so are isolated cycles (walking bouts need at least two) and
+    stretches that are not walking or running: slower than
+    ``MIN_SPEED_M_S`` or pelvis lower than ``MIN_UPRIGHT`` leg lengths above the feet;
+    a cyclic clip must also travel ``MIN_PROGRESS`` of its path along the heading with
+    the heels in anti-phase. Dance, crawl, cartwheel, punch or kick clips give none.
     """
     p = motion.positions() if positions is None else positions
     h = heading(motion, p)
@@ -245,11 +246,17 @@ def detect_cycles(
     for a, b in zip(strikes[:-1], strikes[1:], strict=True):
         period = (b - a) / fps
         n_other = np.count_nonzero((other_strikes > a) & (other_strikes < b))
-        speed, progress = _progress(motion, h, a, b)
-        walking = speed >= MIN_SPEED_M_S and progress >= MIN_PROGRESS and _upright(motion, p, a, b)
+        # no path-along-heading test here: in takes the pelvis often faces away from
+        # the path (side steps, tight turns) while the stance foot stays planted
+        speed, _ = _progress(motion, h, a, b)
+        walking = speed >= MIN_SPEED_M_S and _upright(motion, p, a, b)
         if min_period_s <= period <= max_period_s and n_other == 1 and walking:
             cycles.append((int(a), int(b)))
-    return cycles
+    # keep walking bouts of at least two consecutive cycles (a single step, as in a
+    # punch or a kick, is no gait)
+    starts = {a for a, _ in cycles}
+    stops = {b for _, b in cycles}
+    return [(a, b) for a, b in cycles if a in stops or b in starts]
 
 
 def _resample(values: np.ndarray, start: int, stop: int, T: int, cyclic_period: int | None):

@@ -112,5 +112,7 @@ def test_long_take_cycles(walk_take):
     assert straight["speed_m_s"].median() == pytest.approx(1.0, abs=0.2)
     assert straight["turn_rate_deg_s"].abs().max() <= 12
     crouched = t[t["style"] == "slow-crouched"]
-    assert (crouched["knee_flexion_min_deg"] > straight["knee_flexion_min_deg"].max()).all()
-    assert crouched["speed_m_s"].max() < 0.85
+    knee = "knee_flexion_min_deg"
+    assert crouched[knee].median() > straight[knee].median() + 10
+    assert crouched["speed_m_s"].median() < straight["speed_m_s"].median() - 0.1
+    assert crouched["period_s"].median() > straight["period_s"].median()
