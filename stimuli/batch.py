@@ -1,0 +1,288 @@
+"""Batch generation of stimulus sets: ``synergy stimuli batch DESIGN.toml --out DIR``.
+
+Every cell of the design (``stimuli.design``) is rendered to one file in ``DIR``;
+``DIR/manifest.csv`` holds one row per finished file (path, sha256, frames, fps,
+duration_s, seed and one column per factor). The manifest is rewritten atomically
+after each finished file, and each file is written under a temporary name and
+renamed when complete, so an interrupted batch (killed, crashed, Ctrl-C) resumes by
+rendering only the cells whose file is not in the manifest with its checksum.
+Cells run in this process (``jobs=1``), in parallel processes, or on a Dask cluster.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from stimuli.camera import CameraRig, Projection
+from stimuli.design import DISPLAYS, FACTORS, Cell, Design
+from stimuli.figures import Figures, load_figures
+from stimuli.render import Look, render_frames
+from stimuli.video import sha256_of, write_video
+from synergy_core.atomic import atomic_path
+from synergy_core.errors import SynergyError
+
+MANIFEST = "manifest.csv"
+COLUMNS = ("path", "sha256", "frames", "fps", "duration_s", "seed", *FACTORS, "repetition")
+#: Largest integration step of the online generator, seconds (frames are sub-stepped).
+MAX_ONLINE_DT = 1.0 / 120.0
+
+
+class BatchError(SynergyError, RuntimeError):
+    """Some cells of a batch failed; the message names each with its error."""
+
+
+# -- motion of one cell --------------------------------------------------------------
+
+
+def _played(clip: Figures, speed: float, fps: float, n_frames: int) -> Figures:
+    """A periodic clip looped, played ``speed`` times faster, sampled at ``fps``."""
+    needed = int(np.ceil(n_frames / fps * speed * clip.fps)) + 2
+    looped = clip.repeated(needed)
+    fast = Figures(looped.positions, looped.parents, looped.names, looped.fps * speed)
+    return fast.resampled(fps).repeated(n_frames)
+
+
+def _model_clip(model, style: str) -> Figures:
+    """One gait cycle of the offline reconstruction of ``style`` (walking on the spot)."""
+    from synergy_core.gait import angles_to_motion
+
+    dof = model.reconstruct(style)  # (T, D), radians
+    closed = np.concatenate([dof, dof[:1]])  # the cycle's end is its start
+    period = float(model.period_s[model.style_index(style)])
+    motion = angles_to_motion(
+        closed, model.skeleton, model.T / period, labels=list(model.dof_labels)
+    )
+    return Figures.from_motions([motion])
+
+
+def _online(model, style: str, speed: float, fps: float, n_frames: int, n: int) -> Figures:
+    """Avatars of the online generator side by side (1 m apart), ``n_frames`` frames."""
+    from synergy_core.synthesis import OnlineGenerator
+
+    substeps = int(np.ceil(1.0 / (fps * MAX_ONLINE_DT)))
+    starts = np.stack([(np.arange(n) - (n - 1) / 2.0) * 1.0, np.zeros(n)], axis=1)
+    gen = OnlineGenerator(
+        model, n, style, 1.0 / (fps * substeps), positions=starts, headings=np.zeros(n)
+    )
+    gen.set_speed(speed)
+    frames = []
+    for _ in range(n_frames):
+        for _ in range(substeps):
+            _, positions = gen.step()
+        frames.append(positions)
+    sk = model.skeleton
+    return Figures(np.stack(frames), sk.parents, sk.names, fps)
+
+
+def cell_figures(design: Design, cell: Cell) -> Figures:
+    """Joint trajectories of one cell, at the design's frame rate and duration."""
+    r = design.render
+    fps = r["fps"]
+    n_frames = int(round(r["duration_s"] * fps))
+    if cell.source == "original":
+        return _played(load_figures(design.styles[cell.style]), cell.speed, fps, n_frames)
+    if cell.source == "run":
+        run = Figures.from_run(design.scenarios[cell.scenario]).resampled(fps)
+        return Figures(run.positions[:n_frames], run.parents, run.names, fps)
+    from synergy_core.model import SynergyModel
+
+    model = SynergyModel.load(design.models[cell.source])
+    if cell.source == "online":
+        return _online(model, cell.style, cell.speed, fps, n_frames, r["n_avatars"])
+    return _played(_model_clip(model, cell.style), cell.speed, fps, n_frames)
+
+
+def render_cell(design: Design, cell: Cell, out_dir: str | Path) -> dict:
+    """Render one cell to its file in ``out_dir``; return its manifest row."""
+    r = design.render
+    mode, condition = DISPLAYS[cell.display]
+    look = Look(
+        mode=mode,
+        condition=condition,
+        dot_radius_px=r["dot_radius_px"],
+        floor=r["floor"],
+        shadows=r["shadows"],
+        antialias=r["antialias"],
+    )
+    view = float(cell.viewpoint) if _is_number(cell.viewpoint) else cell.viewpoint
+    rig = CameraRig(
+        r["camera"],
+        viewpoint=view,
+        elevation_deg=r["elevation_deg"],
+        projection=Projection(r["projection"]),
+    )
+    figures = cell_figures(design, cell)
+    frames = render_frames(figures, rig, r["width"], r["height"], look, seed=cell.seed)
+    name = cell.filename(design.suffix)
+    info = write_video(frames, Path(out_dir) / name, figures.fps)
+    return {
+        "path": name,
+        "sha256": info.sha256,
+        "frames": info.frames,
+        "fps": info.fps,
+        "duration_s": info.duration_s,
+        "seed": cell.seed,
+        **cell.factors(),
+    }
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+# -- manifest and resume -------------------------------------------------------------
+
+
+def read_manifest(out_dir: Path) -> pd.DataFrame:
+    """The manifest of ``out_dir`` (empty if none)."""
+    path = out_dir / MANIFEST
+    if not path.exists():
+        return pd.DataFrame(columns=list(COLUMNS))
+    table = pd.read_csv(path, dtype={"path": str, "sha256": str, "viewpoint": str})
+    missing = [c for c in COLUMNS if c not in table.columns]
+    if missing:
+        raise BatchError(f"{path}: not a stimulus manifest (no column {', '.join(missing)})")
+    return table
+
+
+def write_manifest(out_dir: Path, rows: list[dict]) -> Path:
+    """Write ``manifest.csv`` atomically, rows in the given order."""
+    path = out_dir / MANIFEST
+    with atomic_path(path) as tmp:
+        pd.DataFrame(rows, columns=list(COLUMNS)).to_csv(tmp, index=False)
+    return path
+
+
+def finished_rows(out_dir: Path, cells: list[Cell], suffix: str) -> dict[str, dict]:
+    """Manifest rows of cells whose file exists with the recorded checksum, by file name."""
+    table = read_manifest(out_dir)
+    wanted = {c.filename(suffix) for c in cells}
+    done = {}
+    for row in table.to_dict("records"):
+        name = row["path"]
+        target = out_dir / name
+        if name in wanted and target.exists() and sha256_of(target) == row["sha256"]:
+            done[name] = row
+    return done
+
+
+def _remove_stale_temporaries(out_dir: Path, cells: list[Cell], suffix: str) -> None:
+    """Delete temporaries an interrupted run left (``.NAME.*`` beside each target)."""
+    import shutil
+
+    for cell in cells:
+        for tmp in out_dir.glob(f".{cell.filename(suffix)}.*"):
+            shutil.rmtree(tmp) if tmp.is_dir() else tmp.unlink()
+
+
+# -- running -------------------------------------------------------------------------
+
+
+def run_batch(
+    design: Design,
+    out_dir: str | Path,
+    jobs: int = 1,
+    scheduler: str | None = None,
+    progress: bool = True,
+) -> Path:
+    """Render every unfinished cell of ``design`` into ``out_dir``.
+
+    Parameters
+    ----------
+    design : Design
+    out_dir : path-like
+    jobs : int
+        1: render in this process; more: that many worker processes.
+    scheduler : str, optional
+        Address of a Dask scheduler (``tcp://host:8786``); cells become Dask tasks.
+    progress : bool
+        Show a tqdm progress bar.
+
+    Returns
+    -------
+    Path
+        The manifest.
+
+    Raises
+    ------
+    BatchError
+        After every cell has been tried, naming the cells that failed; the manifest
+        then holds all that succeeded, so running again renders only the rest.
+    """
+    from tqdm import tqdm
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    cells = design.cells()
+    suffix = design.suffix
+    done = finished_rows(out, cells, suffix)
+    pending = [c for c in cells if c.filename(suffix) not in done]
+    _remove_stale_temporaries(out, pending, suffix)
+    order = {c.filename(suffix): i for i, c in enumerate(cells)}
+
+    def record(row: dict) -> None:
+        done[row["path"]] = row
+        write_manifest(out, sorted(done.values(), key=lambda r: order[r["path"]]))
+
+    failures: list[str] = []
+    bar = tqdm(total=len(cells), initial=len(cells) - len(pending), unit="file",
+               desc=design.name, disable=not progress)  # fmt: skip
+    try:
+        if not pending:
+            write_manifest(out, sorted(done.values(), key=lambda r: order[r["path"]]))
+        elif scheduler is None and jobs <= 1:
+            for cell in pending:
+                record(render_cell(design, cell, out))
+                bar.update()
+        else:
+            for cell, result in _parallel(design, pending, out, jobs, scheduler):
+                if isinstance(result, BaseException):
+                    failures.append(f"{cell.filename(suffix)}: {type(result).__name__}: {result}")
+                else:
+                    record(result)
+                bar.update()
+    finally:
+        bar.close()
+    if failures:
+        raise BatchError(
+            f"{len(failures)} of {len(pending)} cells failed (finished files are in the "
+            f"manifest; run again to resume):\n  " + "\n  ".join(failures)
+        )
+    return out / MANIFEST
+
+
+def _parallel(design: Design, cells: list[Cell], out: Path, jobs: int, scheduler: str | None):
+    """Yield (cell, manifest row or exception) as cells finish, in processes or on Dask."""
+    if scheduler is not None:
+        from synergy_core.errors import require
+
+        distributed = require("distributed", "distributed", "Running a batch on a Dask cluster")
+        with distributed.Client(scheduler) as client:
+            futures = {
+                client.submit(render_cell, design, c, str(out), pure=False): c for c in cells
+            }
+            for fut in distributed.as_completed(futures):
+                cell = futures[fut]
+                try:
+                    yield cell, fut.result()
+                except Exception as err:  # reported per cell, the batch goes on
+                    yield cell, err
+        return
+    ctx = multiprocessing.get_context("spawn")  # no OpenGL state is inherited by fork
+    with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        futures = {pool.submit(render_cell, design, c, str(out)): c for c in cells}
+        for fut in cf.as_completed(futures):
+            cell = futures[fut]
+            try:
+                yield cell, fut.result()
+            except Exception as err:  # reported per cell, the batch goes on
+                yield cell, err
