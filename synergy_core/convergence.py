@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 
 from synergy_core.contraction import analyse
-from synergy_core.coupling import CouplingGraph, adjacency
+from synergy_core.coupling import CouplingGraph, adjacency, laplacian
 from synergy_core.errors import SynergyError, require
 from synergy_core.integrate import check_step, rk4_step
 from synergy_core.primitives import hopf
@@ -197,12 +197,72 @@ class ConvergenceRun:
         }
 
 
-def _coupled_hopf(state: np.ndarray, omega: float, graph: CouplingGraph, lead: int) -> np.ndarray:
+def _coupled_hopf(
+    state: np.ndarray, omega: np.ndarray, graph: CouplingGraph, lead: int, t: float
+) -> np.ndarray:
     """Right-hand side of the coupled network 2.13/2.33; index 0 is the leader if ``lead``."""
     d = hopf(state, omega)
     leader = state[..., 0, :] if lead else None
-    d[..., lead:, :] += graph.force(state[..., lead:, :], leader)
+    d[..., lead:, :] += graph.force(state[..., lead:, :], leader, t)
     return d
+
+
+def simulate_dispersion(
+    graph: CouplingGraph,
+    phases0: np.ndarray,
+    omega: float | np.ndarray,
+    duration_s: float,
+    dt: float,
+    perturbations: Sequence[tuple[float, float, int, float]] = (),
+) -> tuple[np.ndarray, np.ndarray]:
+    """Integrate many coupled Hopf networks at once and record their dispersion.
+
+    Parameters
+    ----------
+    graph : CouplingGraph
+        Coupling of the N avatars; with ``graph.alpha > 0`` an extra oscillator,
+        index 0, is the leader (uncoupled itself) and the avatars are 1..N.
+    phases0 : ndarray, shape (S, M)
+        Initial phases (rad) on the limit cycle of S independent simulations;
+        M = N, or N + 1 with a leader.
+    omega : float or ndarray, shape (M,)
+        Angular frequencies, rad/s.
+    duration_s, dt : float
+        Simulated time and RK4 step, s (the caller checks the step). The
+        couplings' schedule and the perturbations are held over each step.
+    perturbations : sequence of (t_on, t_off, index, d_omega)
+        Frequency changes ``d_omega`` (rad/s) of oscillator ``index`` during
+        ``[t_on, t_off)`` (thesis example 8).
+
+    Returns
+    -------
+    t : ndarray, shape (F,)
+    r : ndarray, shape (F, S)
+        Angular dispersion of all M oscillators in each simulation.
+    """
+    lead = int(graph.alpha > 0)
+    phases0 = np.asarray(phases0, dtype=float)
+    if phases0.ndim != 2 or phases0.shape[1] != graph.n + lead:
+        raise ConvergenceError(
+            f"phases0 must have shape (n_sims, {graph.n + lead}), got {phases0.shape}"
+        )
+    base = np.broadcast_to(np.asarray(omega, dtype=float), (phases0.shape[1],))
+    for t_on, t_off, index, _ in perturbations:
+        if not (0 <= index < phases0.shape[1]) or not t_off > t_on:
+            raise ConvergenceError(f"bad perturbation ({t_on}, {t_off}, {index}, ...)")
+    state = np.stack((np.cos(phases0), np.sin(phases0)), axis=-1)
+    n_steps = int(np.ceil(duration_s / dt))
+    r = np.empty((n_steps + 1, phases0.shape[0]))
+    r[0] = angular_dispersion(phases0)
+    for step in range(1, n_steps + 1):
+        t = (step - 1) * dt
+        w = base.copy()
+        for t_on, t_off, index, d_omega in perturbations:
+            if t_on <= t < t_off:
+                w[index] += d_omega
+        state = rk4_step(_coupled_hopf, state, dt, w, graph, lead, t)
+        r[step] = angular_dispersion(np.arctan2(state[..., 1], state[..., 0]))
+    return np.arange(n_steps + 1) * dt, r
 
 
 def run(
@@ -272,17 +332,9 @@ def run(
         raise ConvergenceError(
             f"duration_s must be a positive number of seconds, got {duration_s!r}"
         )
-    n_steps = int(np.ceil(duration_s / dt))
-    lead = int(alpha > 0)
     rng = np.random.default_rng(seed)
-    phi = rng.uniform(0.0, 2.0 * np.pi, size=(int(n_sims), n + lead))
-    state = np.stack((np.cos(phi), np.sin(phi)), axis=-1)
-    r = np.empty((n_steps + 1, int(n_sims)))
-    r[0] = angular_dispersion(phi)
-    for step in range(1, n_steps + 1):
-        state = rk4_step(_coupled_hopf, state, dt, omega, graph, lead)
-        r[step] = angular_dispersion(np.arctan2(state[..., 1], state[..., 0]))
-    t = np.arange(n_steps + 1) * dt
+    phi = rng.uniform(0.0, 2.0 * np.pi, size=(int(n_sims), n + int(alpha > 0)))
+    t, r = simulate_dispersion(graph, phi, omega, duration_s, dt)
     mean_r = r.mean(axis=1)
     offset, rate = fit_offset_rate(t, mean_r)
     return ConvergenceRun(
@@ -478,3 +530,148 @@ def sweep(
                 runs = list(pool.map(_run_task, tasks))
     rates = pd.DataFrame([r.row() for r in runs], columns=RATE_COLUMNS)
     return SweepResult(rates=rates, slopes=slopes(rates), runs=list(runs))
+
+
+def sync_time(t: np.ndarray, r: np.ndarray, threshold: float = 0.05, after: float = 0.0) -> float:
+    """First time from which the dispersion stays below ``threshold`` to the end.
+
+    Parameters
+    ----------
+    t : ndarray, shape (F,)
+        Times, s.
+    r : ndarray, shape (F,)
+        Dispersion (e.g. averaged over simulations).
+    threshold : float
+        R below which the group counts as synchronised (0.05: a phase spread of
+        about 0.07 rad, 1 % of a gait cycle).
+    after : float
+        Only times >= ``after`` count (e.g. the end of a perturbation), s.
+
+    Returns
+    -------
+    float
+        Seconds after ``after``; NaN if R is not below the threshold at the end.
+    """
+    t = np.asarray(t, dtype=float)
+    r = np.asarray(r, dtype=float)
+    sel = t >= after
+    above = np.flatnonzero(r[sel] >= threshold)
+    if len(above) and above[-1] == sel.sum() - 1:
+        return float("nan")
+    first = above[-1] + 1 if len(above) else 0
+    return float(t[sel][first] - after)
+
+
+@dataclass(frozen=True)
+class ThesisExample:
+    """One of the thesis's crowd examples (6.1.1-6.1.3, DESIGN.md 6).
+
+    ``n`` counts the group; with ``leader`` an extra oscillator, index 0, feeds
+    the group one way with gain ``alpha`` (``alpha = 0``: present but uncoupled).
+    ``schedule``: intervals when the couplings are on; ``perturbations``:
+    ``(t_on, t_off, index, d_omega / omega)`` frequency changes.
+    """
+
+    name: str
+    topology: str
+    n: int
+    k: float
+    alpha: float = 0.0
+    leader: bool = False
+    schedule: tuple[tuple[float, float], ...] | None = None
+    perturbations: tuple[tuple[float, float, int, float], ...] = ()
+
+
+_ON_AT_5S = ((5.0, np.inf),)
+
+#: Examples 1-8 of the thesis. In 8 the avatars walk uncoupled for 5 s, then a 30 %
+#: frequency change for 2 s perturbs the leader (8a) or a group member (8b).
+THESIS_EXAMPLES = (
+    ThesisExample("1", "all-to-all", 3, 0.334),
+    ThesisExample("2", "all-to-all", 3, 0.111),
+    ThesisExample("3", "all-to-all", 3, -2.0),
+    ThesisExample("4", "chain", 3, 1.0),
+    ThesisExample("5", "chain", 3, 0.333),
+    ThesisExample("6", "all-to-all", 4, 0.01, 0.0, leader=True),
+    ThesisExample("7", "all-to-all", 4, 0.01, 1.0, leader=True),
+    ThesisExample("8a", "all-to-all", 4, 0.2, 0.25, True, _ON_AT_5S, ((20.0, 22.0, 0, 0.3),)),
+    ThesisExample("8b", "all-to-all", 4, 0.2, 0.25, True, _ON_AT_5S, ((20.0, 22.0, 1, 0.3),)),
+)
+
+
+def _example_graph(ex: ThesisExample) -> CouplingGraph:
+    """The coupling of an example; an uncoupled leader is an isolated node 0."""
+    a = adjacency(ex.topology, ex.n)
+    if ex.leader and ex.alpha == 0:
+        a = np.pad(a, ((1, 0), (1, 0)))
+    return CouplingGraph(a, ex.k, alpha=ex.alpha if ex.leader else 0.0, schedule=ex.schedule)
+
+
+def thesis_examples(
+    examples: Sequence[ThesisExample] = THESIS_EXAMPLES,
+    n_sims: int = 100,
+    duration_s: float = 40.0,
+    threshold: float = 0.05,
+    period_s: float = 1.0,
+    dt: float = 0.01,
+    seed: int = 0,
+) -> pd.DataFrame:
+    """Measured outcome of the thesis examples against the contraction prediction.
+
+    Each example runs ``n_sims`` times from random phases, all at once. A leader
+    is included in the dispersion, so "synchronised" means group and leader
+    together.
+
+    Returns
+    -------
+    DataFrame
+        One row per example: ``example, topology, n, k, alpha, bound_holds,
+        guaranteed_rate, rate_linear`` (slowest phase mode at synchrony),
+        ``rate_measured`` (fit of mean R after the couplings start),
+        ``sync_time_s`` (from the start of the couplings until mean R stays below
+        ``threshold`` up to the first perturbation or the end; NaN if never),
+        ``resync_time_s`` (the same after the end of the perturbation),
+        ``synchronized_fraction`` (simulations with final R < threshold),
+        ``final_mean_R``.
+    """
+    omega = 2 * np.pi / period_s
+    rng = np.random.default_rng(seed)
+    rows = []
+    for ex in examples:
+        report = analyse(ex.topology, ex.n, ex.k, ex.alpha)
+        graph = _example_graph(ex)
+        m = graph.n + int(graph.alpha > 0)
+        lap_max = float(np.linalg.eigvalsh(graph.laplacian_)[-1])
+        fastest = max(abs(1 + d) for *_, d in ex.perturbations) if ex.perturbations else 1.0
+        check_step(dt, omega * fastest + 2.0 + abs(ex.k) * lap_max + ex.alpha)
+        phases0 = rng.uniform(0.0, 2 * np.pi, size=(n_sims, m))
+        perturbations = [(a, b, i, d * omega) for a, b, i, d in ex.perturbations]
+        t, r = simulate_dispersion(graph, phases0, omega, duration_s, dt, perturbations)
+        mean_r = r.mean(axis=1)
+        start = ex.schedule[0][0] if ex.schedule else 0.0
+        stop = min((p[0] for p in ex.perturbations), default=np.inf)
+        first = (t >= start) & (t < stop)
+        if ex.alpha > 0:
+            group = laplacian(adjacency(ex.topology, ex.n))
+            lin = float(np.linalg.eigvalsh(ex.k * group + ex.alpha * np.eye(ex.n))[0])
+        else:
+            lin = report.coupling_eigenvalue
+        end = max((p[1] for p in ex.perturbations), default=None)
+        rows.append({
+            "example": ex.name,
+            "topology": ex.topology,
+            "n": ex.n,
+            "k": ex.k,
+            "alpha": ex.alpha,
+            "bound_holds": report.holds,
+            "guaranteed_rate": report.guaranteed_rate,
+            "rate_linear": lin,
+            "rate_measured": fit_offset_rate(t[first], mean_r[first])[1],
+            "sync_time_s": sync_time(t[first], mean_r[first], threshold, after=start),
+            "resync_time_s": (sync_time(t, mean_r, threshold, after=end)
+                              if end is not None else float("nan")),
+            "synchronized_fraction": float(np.mean(r[-1] < threshold)),
+            "final_mean_R": float(mean_r[-1]),
+        })
+    return pd.DataFrame(rows)
+

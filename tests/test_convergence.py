@@ -12,6 +12,8 @@ from synergy_core.convergence import (
     fit_offset_rate,
     run,
     sweep,
+    sync_time,
+    thesis_examples,
 )
 
 
@@ -120,3 +122,28 @@ def test_cli_sweep_writes_tables_and_figures(tmp_path, capsys):
     assert main(["convergence", "--sweep", "--n", "3", "--k", "1", "--out", str(out),
                  "--topologies", "grid"]) == 2
     assert "unknown ['grid']" in capsys.readouterr().err
+
+
+def test_sync_time_is_when_r_stays_below_the_threshold():
+    t = np.arange(10.0)
+    r = np.array([0.5, 0.2, 0.04, 0.06, 0.03, 0.02, 0.01, 0.01, 0.01, 0.01])
+    assert sync_time(t, r, 0.05) == 4.0
+    assert sync_time(t, r, 0.05, after=6.0) == 0.0
+    assert np.isnan(sync_time(t, r, 0.005))
+
+
+def test_thesis_examples_agree_with_the_bound():
+    table = thesis_examples(n_sims=10, duration_s=40.0).set_index("example")
+    holds = table["bound_holds"]
+    assert list(holds[holds].index) == ["1", "4", "7", "8a", "8b"]
+    # bound holds: synchronised within the run, every simulation
+    assert table.loc[holds, "sync_time_s"].max() < 15.0
+    assert (table.loc[holds, "synchronized_fraction"] == 1.0).all()
+    # violated: much slower (2 vs 1, 5 vs 4) or never (3: repulsive, 6: too weak)
+    assert table.loc["2", "sync_time_s"] > 2 * table.loc["1", "sync_time_s"]
+    assert table.loc["5", "sync_time_s"] > 2 * table.loc["4", "sync_time_s"]
+    for name in ("3", "6"):
+        assert np.isnan(table.loc[name, "sync_time_s"])
+        assert table.loc[name, "synchronized_fraction"] == 0.0
+    # example 8: the group re-synchronises after the leader's and a member's perturbation
+    assert table.loc[["8a", "8b"], "resync_time_s"].notna().all()

@@ -3,6 +3,7 @@
 Examples::
 
     synergy convergence --topology ring --n 8 --k 0.9
+    synergy convergence --thesis-examples --out examples/
     synergy convergence --sweep --topologies all-to-all,chain,ring,star --n 3..20 \\
         --k-over-bound 1.1,1.5,2,2.5,3 --out sweep/ [--processes 4 | --scheduler ADDRESS]
 
@@ -26,7 +27,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from synergy_core.convergence import ConvergenceError, SweepResult, run, slopes, sweep
+from synergy_core.convergence import (
+    ConvergenceError,
+    SweepResult,
+    run,
+    slopes,
+    sweep,
+    thesis_examples,
+)
 from synergy_core.coupling import TOPOLOGIES
 
 
@@ -156,7 +164,24 @@ def write_figures(result: SweepResult, out: Path) -> list[Path]:
     return written
 
 
+def _examples(args: argparse.Namespace) -> int:
+    duration = 40.0 if args.duration is None else args.duration
+    table = thesis_examples(n_sims=args.n_sims, duration_s=duration, period_s=args.period,
+                            seed=args.seed)
+    with pd.option_context("display.width", 200, "display.max_columns", 20):
+        print(table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    if args.out is not None:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        path = out / "examples.csv"
+        _replace_into(path, lambda tmp: table.to_csv(tmp, index=False))
+        print(f"wrote {path}")
+    return 0
+
+
 def _run(args: argparse.Namespace) -> int:
+    if args.thesis_examples:
+        return _examples(args)
     run_kwargs = {"period_s": args.period}
     if args.duration is not None:
         run_kwargs["duration_s"] = args.duration
@@ -210,6 +235,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "time and exponential rate (thesis 6.1.4, figures 6.10, 6.11).",
     )
     p.add_argument("--sweep", action="store_true", help="sweep topologies x N x k")
+    p.add_argument("--thesis-examples", action="store_true",
+                   help="measure the thesis examples 1-8 against the bound (examples.csv)")
     p.add_argument("--topology", choices=sorted(TOPOLOGIES), help="graph of a single run")
     p.add_argument("--topologies", default="all-to-all,chain,ring,star",
                    help="comma list for --sweep (default: all four)")
