@@ -1,0 +1,486 @@
+"""Crowds of coupled, navigating walkers (thesis 5.2, 6; DESIGN.md 3, 5, 6).
+
+Every avatar carries a first (lowest-frequency) oscillator whose phase sets its
+gait phase. The oscillators of a group are coupled diffusively through
+:class:`synergy_core.coupling.CouplingGraph` (a leader avatar or an external
+:class:`~synergy_core.coupling.PeriodicDrive` one way, with gain alpha):
+
+    x_i' = f(x_i; omega_i) + k sum_j A_ij (x_j - x_i) + alpha b_i (x_0 - x_i)
+
+with ``f`` the Andronov-Hopf (2.16) or Van der Pol (4.2) oscillator at the gait
+frequency ``omega_i`` of the avatar's current style mix. Each avatar walks along
+the heading of :class:`synergy_core.navigation.Navigator` at the speed of its style
+mix, scaled by its frequency relative to the style's (a frequency perturbation or
+hurry changes the step rate at fixed step length).
+
+Styles are morphed per avatar with weights over the styles of a
+:class:`CycleLibrary` (DESIGN.md 3): a base style, a distance-controlled morph to
+another style near avatars of other groups (sigmoid, 5.6), and the turning morph
+towards the left or right turning walk in proportion to the turning rate (5.12).
+Joint angles are the style-weighted gait cycles of recorded data sampled at the
+oscillator's phase; world joint positions follow by forward kinematics with the
+root yawed to the heading and the lowest joint on the floor.
+
+Everything is stepped as arrays over all avatars; there is no loop per avatar.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from synergy_core.convergence import angular_dispersion
+from synergy_core.coupling import CouplingGraph, PeriodicDrive
+from synergy_core.errors import ConfigError
+from synergy_core.gait import CycleSet
+from synergy_core.integrate import check_step, rk4_step
+from synergy_core.kinematics import angles_to_rotations, forward_kinematics
+from synergy_core.navigation import NavigationParams, Navigator, neighbour_pairs, turn_morph
+from synergy_core.primitives import hopf, van_der_pol, van_der_pol_rate
+from synergy_core.rotations import axis_angle_matrix
+from synergy_core.skeleton import Skeleton
+
+#: Styles used for the turning morph (labels of :func:`synergy_core.gait.label_style`).
+TURN_LEFT, TURN_RIGHT = "turn-left", "turn-right"
+
+
+@dataclass(frozen=True)
+class CycleLibrary:
+    """Mean gait cycle of each style of one rig, sampled at an oscillator phase.
+
+    Parameters
+    ----------
+    styles : list of str, length S
+    cycles : ndarray, shape (S, T, D)
+        Mean DOF angles over one gait cycle per style, radians.
+    period_s : ndarray, shape (S,)
+        Mean gait-cycle period per style, seconds.
+    speed_m_s : ndarray, shape (S,)
+        Mean walking speed per style, m/s.
+    dof_labels : list of str, length D
+        ``"joint.x|y|z"`` (see :func:`synergy_core.gait.dof_labels`).
+    skeleton : Skeleton
+    """
+
+    styles: list[str]
+    cycles: np.ndarray
+    period_s: np.ndarray
+    speed_m_s: np.ndarray
+    dof_labels: list[str]
+    skeleton: Skeleton
+    _joint: np.ndarray = field(init=False, repr=False)
+    _axis: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        S, _, D = self.cycles.shape
+        if len(self.styles) != S or self.period_s.shape != (S,) or self.speed_m_s.shape != (S,):
+            raise ConfigError("CycleLibrary: styles, cycles, period_s, speed_m_s disagree on S")
+        if len(self.dof_labels) != D:
+            raise ConfigError("CycleLibrary: dof_labels must have one label per DOF")
+        joint = [self.skeleton.index(lab.rsplit(".", 1)[0]) for lab in self.dof_labels]
+        axis = ["xyz".index(lab.rsplit(".", 1)[1]) for lab in self.dof_labels]
+        object.__setattr__(self, "_joint", np.asarray(joint, dtype=int))
+        object.__setattr__(self, "_axis", np.asarray(axis, dtype=int))
+
+    @classmethod
+    def from_cycle_set(cls, cycles: CycleSet) -> CycleLibrary:
+        """Average the cycles of each style of a :class:`~synergy_core.gait.CycleSet`."""
+        styles, means = cycles.style_means()
+        table = cycles.table.groupby("style", sort=False)[["period_s", "speed_m_s"]].mean()
+        return cls(
+            styles=styles,
+            cycles=means,
+            period_s=table.loc[styles, "period_s"].to_numpy(float),
+            speed_m_s=table.loc[styles, "speed_m_s"].to_numpy(float),
+            dof_labels=list(cycles.dof_labels),
+            skeleton=cycles.skeleton,
+        )
+
+    def style_index(self, name: str, where: str = "style") -> int:
+        """Index of style ``name``; the error names ``where`` and lists the styles."""
+        if name not in self.styles:
+            raise ConfigError(f"{where}: unknown style {name!r}; available: {self.styles}")
+        return self.styles.index(name)
+
+    def angles(self, phase: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        """Style-weighted DOF angles at gait phases.
+
+        Parameters
+        ----------
+        phase : ndarray, shape (N,)
+            Gait phase, radians (0 is the first sample of the cycles).
+        weights : ndarray, shape (N, S)
+            Morph weights over the styles, rows summing to 1.
+
+        Returns
+        -------
+        ndarray, shape (N, D), radians
+        """
+        T = self.cycles.shape[1]
+        u = (np.asarray(phase) % (2 * np.pi)) / (2 * np.pi) * T
+        i0 = np.floor(u).astype(int) % T
+        frac = (u - np.floor(u))[None, :, None]
+        sample = (1 - frac) * self.cycles[:, i0] + frac * self.cycles[:, (i0 + 1) % T]
+        return np.einsum("ns,snd->nd", weights, sample)
+
+    def positions(self, dof: np.ndarray, floor: np.ndarray, heading: np.ndarray) -> np.ndarray:
+        """World joint positions of N avatars by forward kinematics.
+
+        Parameters
+        ----------
+        dof : ndarray, shape (N, D)
+            DOF angles, radians (root orientation without heading).
+        floor : ndarray, shape (N, 2)
+            Root position on the floor ``(x, z)``, metres.
+        heading : ndarray, shape (N,)
+            Yaw about +y, radians (:mod:`synergy_core.navigation` convention).
+
+        Returns
+        -------
+        ndarray, shape (N, J, 3)
+            Metres; each avatar is lifted so that its lowest joint is on the floor.
+        """
+        n = len(dof)
+        angles = np.zeros((n, self.skeleton.n_joints, 3))
+        angles[:, self._joint, self._axis] = dof
+        rot = angles_to_rotations(angles)
+        rot[:, self.skeleton.end_site] = np.eye(3)
+        rot[:, 0] = axis_angle_matrix("Y", heading) @ rot[:, 0]
+        root = np.stack([floor[:, 0], np.zeros(n), floor[:, 1]], axis=-1)
+        pos = forward_kinematics(self.skeleton, root - self.skeleton.offsets[0], rot)
+        pos[..., 1] -= pos[..., 1].min(axis=-1, keepdims=True)
+        return pos
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """A temporary change of one avatar's oscillator frequency (thesis example 8).
+
+    Parameters
+    ----------
+    avatar : int
+    t_on, t_off : float
+        Interval ``[t_on, t_off)`` in seconds.
+    frequency_scale : float
+        Factor on the avatar's gait frequency within the interval.
+    """
+
+    avatar: int
+    t_on: float
+    t_off: float
+    frequency_scale: float
+
+
+@dataclass(frozen=True)
+class StyleMorph:
+    """Distance-controlled style change near avatars of other groups (5.6).
+
+    The weight of ``target`` is ``eta = 1 / (1 + exp(-gamma (distance_m - d)))`` with
+    d the distance to the nearest avatar of another group, so that eta rises to 1
+    as the others come closer than ``distance_m``.
+
+    Parameters
+    ----------
+    avatars : ndarray of int
+        Avatars that change style.
+    target : int
+        Style index they morph into.
+    distance_m : float
+    gamma : float
+        Steepness, 1/m.
+    """
+
+    avatars: np.ndarray
+    target: int
+    distance_m: float
+    gamma: float
+
+
+@dataclass
+class CrowdRecord:
+    """What a crowd simulation recorded (arrays per recorded frame).
+
+    Attributes
+    ----------
+    times : ndarray, shape (F,)
+        Seconds.
+    roots : ndarray, shape (F, N, 3)
+        Root floor positions ``(x, 0, z)``, metres.
+    headings : ndarray, shape (F, N)
+        Radians.
+    phases : ndarray, shape (F, N)
+        First-oscillator phases, radians.
+    states : ndarray, shape (F, N, 2)
+        First-oscillator states.
+    angles : ndarray, shape (F, N, D) or None
+        DOF angles, radians (None without a body).
+    positions : ndarray, shape (F, N, J, 3), float32, or None
+        World joint positions, metres.
+    """
+
+    times: list | np.ndarray = field(default_factory=list)
+    roots: list | np.ndarray = field(default_factory=list)
+    headings: list | np.ndarray = field(default_factory=list)
+    phases: list | np.ndarray = field(default_factory=list)
+    states: list | np.ndarray = field(default_factory=list)
+    angles: list | np.ndarray | None = field(default_factory=list)
+    positions: list | np.ndarray | None = field(default_factory=list)
+
+
+class Crowd:
+    """N walking avatars with coupled first oscillators and navigation.
+
+    Parameters
+    ----------
+    positions : ndarray, shape (N, 2)
+        Start positions ``(x, z)``, metres.
+    headings : ndarray, shape (N,)
+        Start headings, radians.
+    goals : ndarray, shape (N, 2)
+        Goals, metres (NaN rows: none).
+    style_weights : ndarray, shape (N, S)
+        Base style mix of each avatar (one-hot for a pure style).
+    period_s, speed_m_s : ndarray, shape (S,)
+        Gait period and walking speed of each style (a :class:`CycleLibrary`'s, or
+        given directly when there is no body).
+    dt : float
+        Step, seconds.
+    phase0 : ndarray, shape (N,)
+        Initial oscillator phases, radians (the state starts on the limit cycle).
+    oscillator : {"hopf", "vdp"}
+    vdp : dict, optional
+        Van der Pol ``zeta`` (1/s) and ``a`` (amplitude parameter).
+    coupling : CouplingGraph, optional
+        Couples the avatars ``members`` (default: all but the leader).
+    members : ndarray of int, optional
+    leader : int, optional
+        Avatar whose oscillator is the one-way leader x_0 (needs ``coupling.alpha > 0``).
+    drive : PeriodicDrive, optional
+        External virtual leader instead of a leader avatar.
+    navigation : NavigationParams, optional
+    columns : synergy_core.navigation.Columns, optional
+    goal_radius_m : float
+    body : CycleLibrary, optional
+        Gives joint angles and positions; without it only roots, headings and phases.
+    turning : bool
+        Morph into the body's turning styles in proportion to the turning rate.
+    morphs : list of StyleMorph
+    perturbations : list of Perturbation
+    groups : ndarray of int, shape (N,)
+        Group label of each avatar (for :class:`StyleMorph`).
+    """
+
+    def __init__(
+        self,
+        positions: np.ndarray,
+        headings: np.ndarray,
+        goals: np.ndarray,
+        style_weights: np.ndarray,
+        period_s: np.ndarray,
+        speed_m_s: np.ndarray,
+        dt: float,
+        phase0: np.ndarray,
+        oscillator: str = "hopf",
+        vdp: dict | None = None,
+        coupling: CouplingGraph | None = None,
+        members: np.ndarray | None = None,
+        leader: int | None = None,
+        drive: PeriodicDrive | None = None,
+        navigation: NavigationParams | None = None,
+        columns=None,
+        goal_radius_m: float = 0.5,
+        body: CycleLibrary | None = None,
+        turning: bool = True,
+        morphs: list[StyleMorph] | None = None,
+        perturbations: list[Perturbation] | None = None,
+        groups: np.ndarray | None = None,
+    ) -> None:
+        self.positions = np.array(positions, dtype=float)
+        n = len(self.positions)
+        self.n = n
+        self.dt = float(dt)
+        self.t = 0.0
+        self.base_weights = np.array(style_weights, dtype=float)
+        self.period_s = np.asarray(period_s, dtype=float)
+        self.speed_m_s = np.asarray(speed_m_s, dtype=float)
+        self.body = body
+        self.navigator = Navigator(headings, goals, navigation, columns, goal_radius_m)
+        self.morphs = list(morphs or [])
+        self.perturbations = list(perturbations or [])
+        self.groups = np.zeros(n, int) if groups is None else np.asarray(groups, int)
+        self.turn_styles = None
+        if turning and body is not None and {TURN_LEFT, TURN_RIGHT} <= set(body.styles):
+            self.turn_styles = (body.styles.index(TURN_LEFT), body.styles.index(TURN_RIGHT))
+        if oscillator not in ("hopf", "vdp"):
+            raise ConfigError(f"oscillator must be 'hopf' or 'vdp', got {oscillator!r}")
+        self.oscillator = oscillator
+        self.vdp = {"zeta": 1.0, "a": 1.0, **(vdp or {})}
+        self.coupling = coupling
+        self.leader = leader
+        self.drive = drive
+        if coupling is not None:
+            if members is None:
+                members = np.setdiff1d(np.arange(n), [] if leader is None else [leader])
+            self.members = np.asarray(members, dtype=int)
+            if coupling.n != len(self.members):
+                raise ConfigError(
+                    f"coupling graph has {coupling.n} avatars but {len(self.members)} are coupled"
+                )
+            if coupling.alpha > 0 and leader is None and drive is None:
+                raise ConfigError("coupling alpha > 0 needs a leader avatar or a drive")
+        else:
+            self.members = np.zeros(0, int)
+        self.weights = self.base_weights.copy()
+        self.omega = self._frequency()
+        amp = 1.0 if oscillator == "hopf" else 2.0 * np.sqrt(self.vdp["a"])
+        phase0 = np.asarray(phase0, dtype=float)
+        if oscillator == "hopf":
+            self.state = np.stack([np.cos(phase0), np.sin(phase0)], axis=-1)
+        else:
+            self.state = amp * np.stack([np.cos(phase0), -self.omega * np.sin(phase0)], axis=-1)
+        check_step(self.dt, self._fastest_rate())
+        self.velocities = np.zeros_like(self.positions)
+        self.min_distance_m = np.inf
+        self.min_column_gap_m = np.inf
+        self.dispersion: list[float] = []
+        self.sync_set = self._sync_set()
+
+    # -- pieces of one step ---------------------------------------------------------
+    def _fastest_rate(self) -> float:
+        """Largest Jacobian eigenvalue magnitude to expect, rad/s, for the RK4 step check:
+        the oscillator's (at the fastest style and perturbation) plus the coupling's
+        ``|k| lambda_max(L) + alpha``."""
+        scale = max([1.0] + [p.frequency_scale for p in self.perturbations])
+        omega = float(2 * np.pi / self.period_s.min()) * scale
+        if self.oscillator == "hopf":
+            rate = omega + 2.0  # eigenvalues of the Hopf Jacobian: |1 - 2 r^2 +- i omega|
+        else:
+            rate = van_der_pol_rate(self.vdp["zeta"], self.vdp["a"], omega)
+        if self.coupling is not None:
+            rate += abs(self.coupling.k) * float(np.linalg.eigvalsh(self.coupling.laplacian_)[-1])
+            rate += self.coupling.alpha
+        return rate
+
+    def _sync_set(self) -> np.ndarray:
+        """Avatars whose phases should agree: the coupled ones and their leader avatar."""
+        if self.coupling is None:
+            return np.arange(self.n)
+        extra = [] if self.leader is None else [self.leader]
+        return np.union1d(self.members, extra).astype(int)
+
+    def _frequency(self) -> np.ndarray:
+        """Gait angular frequency of each avatar's style mix and perturbation, rad/s (5.5)."""
+        omega = 2 * np.pi * (self.weights @ (1.0 / self.period_s))
+        for p in self.perturbations:
+            if p.t_on <= self.t < p.t_off:
+                omega[p.avatar] *= p.frequency_scale
+        return omega
+
+    def _style_weights(self) -> np.ndarray:
+        """Base style, distance morphs (5.6) and the turning morph (5.12) as weights (N, S)."""
+        w = self.base_weights.copy()
+        for m in self.morphs:
+            others = np.flatnonzero(self.groups != self.groups[m.avatars[0]])
+            if not len(others):
+                continue
+            d, _ = cKDTree(self.positions[others]).query(self.positions[m.avatars])
+            eta = 1.0 / (1.0 + np.exp(-m.gamma * (m.distance_m - d)))
+            target = np.zeros(w.shape[1])
+            target[m.target] = 1.0
+            w[m.avatars] = (1 - eta)[:, None] * w[m.avatars] + eta[:, None] * target
+        if self.turn_styles is not None:
+            eta, left = turn_morph(self.navigator.turn_rate, self.navigator.params.max_turn_rate)
+            turn = np.zeros_like(w)
+            turn[left, self.turn_styles[0]] = 1.0
+            turn[~left, self.turn_styles[1]] = 1.0
+            w = (1 - eta)[:, None] * w + eta[:, None] * turn
+        return w
+
+    def _rhs(self, state: np.ndarray, omega: np.ndarray, drive_state) -> np.ndarray:
+        if self.oscillator == "hopf":
+            d = hopf(state, omega)
+        else:
+            d = van_der_pol(state, self.vdp["zeta"], self.vdp["a"], omega)
+        if self.coupling is not None:
+            lead = state[self.leader] if self.leader is not None else drive_state
+            d[self.members] += self.coupling.force(state[self.members], lead, self.t)
+        return d
+
+    def phases(self) -> np.ndarray:
+        """First-oscillator phases (N,), radians, increasing along the cycle."""
+        if self.oscillator == "hopf":
+            return np.arctan2(self.state[:, 1], self.state[:, 0])
+        return np.arctan2(-self.state[:, 1] / self.omega, self.state[:, 0])
+
+    def step(self) -> None:
+        """Advance every avatar by ``dt``: styles, oscillators, headings, positions."""
+        pairs = neighbour_pairs(self.positions, self.navigator.params.predict_range_m)
+        self.weights = self._style_weights()
+        self.omega = self._frequency()
+        drive_state = None if self.drive is None else self.drive.state(self.t)
+        self.state = rk4_step(self._rhs, self.state, self.dt, self.omega, drive_state)
+        style_omega = 2 * np.pi * (self.weights @ (1.0 / self.period_s))
+        self.navigator.step(self.positions, self.velocities, self.dt, 2 * np.pi / self.omega, pairs)
+        speed = (self.weights @ self.speed_m_s) * self.omega / style_omega
+        self.velocities = self.navigator.velocities(self.positions, speed, pairs)
+        self.positions = self.positions + self.dt * self.velocities
+        self.t += self.dt
+        if self.n > 1:
+            d, _ = cKDTree(self.positions).query(self.positions, k=2)
+            self.min_distance_m = min(self.min_distance_m, float(d[:, 1].min()))
+        if len(self.navigator.columns):
+            gap = self.navigator.columns.surface_distance(self.positions)
+            self.min_column_gap_m = min(self.min_column_gap_m, float(gap.min()))
+        if len(self.sync_set) > 1:
+            self.dispersion.append(float(angular_dispersion(self.phases()[self.sync_set])))
+
+    def frame(self) -> dict[str, np.ndarray]:
+        """The current state as arrays: roots (N,3), headings, phases, states, angles, positions."""
+        roots = np.stack(
+            [self.positions[:, 0], np.zeros(self.n), self.positions[:, 1]], axis=-1
+        )
+        out = {
+            "roots": roots,
+            "headings": self.navigator.heading.copy(),
+            "phases": self.phases(),
+            "states": self.state.copy(),
+        }
+        if self.body is not None:
+            dof = self.body.angles(self.phases(), self.weights)
+            out["angles"] = dof.astype(np.float32)
+            out["positions"] = self.body.positions(dof, self.positions, out["headings"]).astype(
+                np.float32
+            )
+        return out
+
+    def run(self, duration_s: float, record_every: int = 1) -> CrowdRecord:
+        """Simulate ``duration_s`` seconds, recording every ``record_every``-th step.
+
+        Returns
+        -------
+        CrowdRecord
+            Arrays stacked over recorded frames (the first is the initial state).
+        """
+        n_steps = int(round(duration_s / self.dt))
+        frames, times = [self.frame()], [self.t]
+        for s in range(1, n_steps + 1):
+            self.step()
+            if s % record_every == 0:
+                frames.append(self.frame())
+                times.append(self.t)
+        rec = {key: np.stack([f[key] for f in frames]) for key in frames[0]}
+        return CrowdRecord(
+            times=np.asarray(times),
+            roots=rec["roots"],
+            headings=rec["headings"],
+            phases=rec["phases"],
+            states=rec["states"],
+            angles=rec.get("angles"),
+            positions=rec.get("positions"),
+        )
+
+    def reached(self) -> np.ndarray:
+        """Bool (N,): avatar is at its goal."""
+        return self.navigator.reached(self.positions)

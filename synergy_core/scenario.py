@@ -1,0 +1,610 @@
+"""Crowd scenarios as TOML files, validated on load (thesis 5.2, 6; DESIGN.md 6).
+
+A scenario names its groups of avatars (layout, style, speed, goals, style change
+near other groups), the coupling of their first oscillators (topology or adjacency,
+k, alpha, leader avatar or periodic drive, switching schedule), frequency
+perturbations, navigation constants, columns, and what the theory predicts
+(``[expect]``). Shipped scenarios live in ``synergy_core/scenarios/*.toml``;
+:func:`available` lists them. Every error names the file and the key.
+
+Running a scenario (:func:`run`) gives a :class:`synergy_core.crowd.CrowdRecord`
+and the metrics of :func:`metrics`; :func:`save` writes ``run.npz`` (what the
+renderer needs: world joint positions, parents, joint names, fps, plus roots,
+headings, angles, phases, times) and ``run.json`` (metrics) atomically.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from functools import cache
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from synergy_core.atomic import atomic_path
+from synergy_core.contraction import analyse
+from synergy_core.coupling import CouplingError, CouplingGraph, PeriodicDrive, adjacency
+from synergy_core.crowd import Crowd, CrowdRecord, CycleLibrary, Perturbation, StyleMorph
+from synergy_core.errors import ConfigError
+from synergy_core.navigation import Columns, NavigationParams, bearing
+
+#: Name of the single style of a scenario without a body (``body = "none"``); each
+#: group then gives its own ``period_s`` and ``speed_m_s``.
+_NO_BODY_STYLE = "walk"
+
+
+class _Table:
+    """A TOML table with the file and key path for error messages."""
+
+    def __init__(self, data: dict, where: str) -> None:
+        self.data = data
+        self.where = where
+        self.used: set[str] = set()
+
+    def err(self, name: str, problem: str) -> ConfigError:
+        return ConfigError(f"{self.where}: key '{name}' {problem}")
+
+    def get(self, name: str, kind, default=..., check=None, problem: str = ""):
+        self.used.add(name)
+        if name not in self.data:
+            if default is ...:
+                raise self.err(name, "is required")
+            return default
+        value = self.data[name]
+        kinds = kind if isinstance(kind, tuple) else (kind,)
+        if float in kinds and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if not isinstance(value, kinds) or (isinstance(value, bool) and bool not in kinds):
+            names = " or ".join(k.__name__ for k in kinds)
+            raise self.err(name, f"must be {names}, got {value!r}")
+        if check is not None and not check(value):
+            raise self.err(name, f"{problem}, got {value!r}")
+        return value
+
+    def points(self, name: str, default=...) -> np.ndarray | None:
+        value = self.get(name, list, default)
+        if value is None:
+            return None
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise self.err(name, "must be a list of [x, z] pairs of numbers") from None
+        if arr.ndim != 2 or arr.shape[1] != 2 or not np.all(np.isfinite(arr)):
+            raise self.err(name, f"must be a list of [x, z] pairs of numbers, got {value!r}")
+        return arr
+
+    def table(self, name: str, required: bool = False) -> _Table:
+        self.used.add(name)
+        value = self.data.get(name, None)
+        if value is None:
+            if required:
+                raise self.err(name, "(a table) is required")
+            value = {}
+        if not isinstance(value, dict):
+            raise self.err(name, "must be a table")
+        return _Table(value, f"{self.where} [{name}]")
+
+    def tables(self, name: str) -> list[_Table]:
+        self.used.add(name)
+        value = self.data.get(name, [])
+        if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+            raise self.err(name, "must be an array of tables [[...]]")
+        return [_Table(v, f"{self.where} [[{name}]] #{i + 1}") for i, v in enumerate(value)]
+
+    def done(self) -> None:
+        unknown = sorted(set(self.data) - self.used)
+        if unknown:
+            raise ConfigError(f"{self.where}: unknown key(s) {unknown}")
+
+
+def _positive(x) -> bool:
+    return math.isfinite(x) and x > 0
+
+
+@dataclass
+class Group:
+    """One group of avatars of a scenario (see the module text)."""
+
+    name: str
+    positions: np.ndarray
+    heading: float
+    style: str
+    goals: np.ndarray
+    speed_m_s: float | None
+    period_s: float | None
+    phase: str
+    near_style: str | None = None
+    near_distance_m: float = 4.0
+    near_gamma: float = 2.0
+
+
+@dataclass
+class Scenario:
+    """A validated scenario (see :func:`load`)."""
+
+    name: str
+    description: str
+    source: str
+    duration_s: float
+    fps: float
+    record_fps: float
+    seed: int
+    body: str
+    oscillator: str
+    vdp: dict
+    groups: list[Group]
+    coupling: dict | None
+    perturbations: list[Perturbation]
+    navigation: NavigationParams
+    goal_radius_m: float
+    columns: Columns
+    sync_threshold: float
+    sync_hold_s: float
+    expect: dict = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return sum(len(g.positions) for g in self.groups)
+
+
+def _offsets(t: _Table) -> np.ndarray:
+    """Group-frame offsets (forward, left) of a 'line' or 'grid' layout, metres."""
+    layout = t.get("layout", str, "line", lambda v: v in ("line", "grid", "explicit"),
+                   "must be 'line', 'grid' or 'explicit'")
+    n = t.get("n", int, check=lambda v: v >= 1, problem="must be a positive integer")
+    spacing = t.get("spacing_m", float, 1.5, _positive, "must be a positive distance")
+    if layout == "line":  # side by side, abreast of the walking direction
+        return np.stack([np.zeros(n), (np.arange(n) - (n - 1) / 2) * spacing], axis=-1)
+    cols = t.get("columns", int, int(np.ceil(np.sqrt(n))), lambda v: v >= 1,
+                 "must be a positive integer")
+    stagger = t.get("stagger", bool, False)
+    r, c = np.divmod(np.arange(n), cols)
+    left = (c - (cols - 1) / 2 + 0.5 * (r % 2) * stagger) * spacing
+    return np.stack([-r * spacing, left], axis=-1)
+
+
+def _rotate(offsets: np.ndarray, heading: float) -> np.ndarray:
+    """Group-frame offsets (forward, left) to floor vectors (x, z) at ``heading``."""
+    fwd = np.array([np.cos(heading), -np.sin(heading)])
+    left = np.array([-np.sin(heading), -np.cos(heading)])
+    return offsets[:, :1] * fwd + offsets[:, 1:] * left
+
+
+def _group(t: _Table, index: int) -> Group:
+    name = t.get("name", str, f"group{index + 1}")
+    heading = math.radians(t.get("heading_deg", float, 0.0, math.isfinite, "must be finite"))
+    if t.data.get("layout") == "explicit":
+        t.get("layout", str)
+        pos = t.points("positions")
+    else:
+        origin = t.points("origin", [[0.0, 0.0]])[0]
+        pos = origin + _rotate(_offsets(t), heading)
+    jitter = t.get("jitter_m", float, 0.0, lambda v: v >= 0, "must be >= 0")
+    rng = np.random.default_rng(t.get("seed", int, index))
+    pos = pos + rng.normal(0.0, jitter, pos.shape)
+    n = len(pos)
+    goal = t.get("goal", str, "none", lambda v: v in ("none", "ahead", "offset", "explicit"),
+                 "must be 'none', 'ahead', 'offset' or 'explicit'")
+    if goal == "none":
+        goals = np.full((n, 2), np.nan)
+    elif goal == "ahead":
+        dist = t.get("goal_distance_m", float, check=_positive, problem="must be positive")
+        goals = pos + dist * np.array([np.cos(heading), -np.sin(heading)])
+    elif goal == "offset":
+        goals = pos + t.points("goal_offset")[0]
+    else:
+        goals = t.points("goals")
+        if len(goals) != n:
+            raise t.err("goals", f"must have one [x, z] goal per avatar ({n}), got {len(goals)}")
+    group = Group(
+        name=name,
+        positions=pos,
+        heading=heading,
+        style=t.get("style", str, "straight"),
+        goals=goals,
+        speed_m_s=t.get("speed_m_s", float, None, _positive, "must be a positive speed"),
+        period_s=t.get("period_s", float, None, _positive, "must be a positive period"),
+        phase=t.get("phase", str, "random", lambda v: v in ("random", "equal"),
+                    "must be 'random' or 'equal'"),
+        near_style=t.get("near_style", str, None),
+        near_distance_m=t.get("near_distance_m", float, 4.0, _positive, "must be positive"),
+        near_gamma=t.get("near_gamma", float, 2.0, _positive, "must be positive"),
+    )
+    t.done()
+    return group
+
+
+def _coupling(t: _Table, n: int) -> dict | None:
+    if not t.data:
+        return None
+    out = {
+        "k": t.get("k", float, check=math.isfinite, problem="must be a finite gain"),
+        "alpha": t.get("alpha", float, 0.0, lambda v: math.isfinite(v) and v >= 0,
+                       "must be >= 0"),
+        "leader": t.get("leader", int, None, lambda v: 0 <= v < n,
+                        f"must be an avatar index in 0..{n - 1}"),
+        "drive_period_s": t.get("drive_period_s", float, None, _positive, "must be positive"),
+    }
+    if out["leader"] is not None and out["drive_period_s"] is not None:
+        raise t.err("drive_period_s", "cannot be combined with 'leader' (one x_0 only)")
+    members = t.get("members", list, None)
+    if members is None:
+        members = [i for i in range(n) if i != out["leader"]]
+    if not all(isinstance(m, int) and 0 <= m < n for m in members) or len(set(members)) < 2:
+        raise t.err("members", f"must list at least 2 distinct avatar indices in 0..{n - 1}")
+    if out["leader"] in members:
+        raise t.err("members", "must not contain the leader")
+    out["members"] = np.asarray(members, int)
+    m = len(members)
+    if "adjacency" in t.data:
+        try:
+            a = np.asarray(t.get("adjacency", list), dtype=float)
+        except (TypeError, ValueError):
+            raise t.err("adjacency", "must be a square matrix of numbers") from None
+        out["topology"] = a
+        out["name"] = "custom"
+    else:
+        topology = t.get("topology", str)
+        out["name"] = topology
+        try:
+            out["topology"] = adjacency(topology, m)
+        except CouplingError as err:
+            raise t.err("topology", str(err)) from None
+    if out["topology"].shape != (m, m):
+        raise t.err("adjacency", f"must be {m} x {m} for the {m} coupled avatars")
+    schedule = t.get("schedule", list, None)
+    try:
+        out["graph"] = CouplingGraph(
+            out["topology"], out["k"], alpha=out["alpha"], schedule=schedule
+        )
+    except CouplingError as err:
+        raise ConfigError(f"{t.where}: {err}") from None
+    if out["alpha"] > 0 and out["leader"] is None and out["drive_period_s"] is None:
+        raise t.err("alpha", "> 0 needs a 'leader' avatar or a 'drive_period_s'")
+    t.done()
+    return out
+
+
+def load(path_or_name: str | Path) -> Scenario:
+    """Load and validate a scenario: a path to a TOML file or a shipped scenario's name.
+
+    Raises
+    ------
+    ConfigError
+        Unreadable TOML, or a missing, mistyped, out-of-range or unknown key; the
+        message names the file and the key.
+    """
+    path = resolve(path_or_name)
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{path}: not valid TOML: {err}") from None
+    top = _Table(data, str(path))
+    fps = top.get("fps", float, 60.0, _positive, "must be a positive rate in Hz")
+    groups = [_group(t, i) for i, t in enumerate(top.tables("group"))]
+    if not groups:
+        raise top.err("group", "needs at least one [[group]] table")
+    n = sum(len(g.positions) for g in groups)
+    osc = top.table("oscillator")
+    coupling = _coupling(top.table("coupling"), n)
+    perturbations = []
+    for t in top.tables("perturbation"):
+        p = Perturbation(
+            avatar=t.get("avatar", int, check=lambda v: 0 <= v < n,
+                         problem=f"must be in 0..{n - 1}"),
+            t_on=t.get("t_on", float, check=math.isfinite, problem="must be a time in s"),
+            t_off=t.get("t_off", float, check=lambda v: not math.isnan(v), problem="not a time"),
+            frequency_scale=t.get("frequency_scale", float, check=_positive, problem="must be > 0"),
+        )
+        if p.t_off <= p.t_on:
+            raise t.err("t_off", f"must be after t_on ({p.t_on})")
+        t.done()
+        perturbations.append(p)
+    nav_t = top.table("navigation")
+    goal_radius = nav_t.get("goal_radius_m", float, 0.5, _positive, "must be positive")
+    nav_fields = {k: nav_t.get(k, float) for k in list(nav_t.data) if k != "goal_radius_m"}
+    try:
+        navigation = NavigationParams(**nav_fields)
+    except TypeError as err:
+        raise ConfigError(f"{nav_t.where}: {err}") from None
+    except ConfigError as err:
+        raise ConfigError(f"{nav_t.where}: {err}") from None
+    col_t = top.table("columns")
+    centres = col_t.points("centres") if "centres" in col_t.data else np.zeros((0, 2))
+    columns = Columns(centres, col_t.get("radius_m", float, 0.4, _positive, "must be positive"))
+    col_t.done()
+    sync = top.table("sync")
+    expect = top.table("expect")
+    exp = {
+        "synchronized": expect.get("synchronized", bool, None),
+        "synchronized_within_s": expect.get("synchronized_within_s", float, None, _positive,
+                                            "must be positive"),
+        "min_distance_m": expect.get("min_distance_m", float, None, _positive, "must be > 0"),
+        "goals_reached": expect.get("goals_reached", float, None, lambda v: 0 <= v <= 1,
+                                    "must be a fraction in [0, 1]"),
+    }
+    if (exp["synchronized"] is None) != (exp["synchronized_within_s"] is None):
+        raise expect.err("synchronized_within_s", "and 'synchronized' go together")
+    expect.done()
+    scenario = Scenario(
+        name=top.get("name", str),
+        description=top.get("description", str),
+        source=str(path),
+        duration_s=top.get("duration_s", float, check=_positive, problem="must be positive"),
+        fps=fps,
+        record_fps=top.get("record_fps", float, fps, _positive, "must be positive"),
+        seed=top.get("seed", int, 0),
+        body=top.get("body", str, "walk-take:test"),
+        oscillator=osc.get("kind", str, "hopf", lambda v: v in ("hopf", "vdp"),
+                           "must be 'hopf' or 'vdp'"),
+        vdp={k: osc.get(k, float, 1.0, _positive, "must be positive") for k in ("zeta", "a")},
+        groups=groups,
+        coupling=coupling,
+        perturbations=perturbations,
+        navigation=navigation,
+        goal_radius_m=goal_radius,
+        columns=columns,
+        sync_threshold=sync.get("threshold", float, 0.05, _positive, "must be positive"),
+        sync_hold_s=sync.get("hold_s", float, 2.0, _positive, "must be positive"),
+        expect=exp,
+    )
+    for t in (osc, sync, nav_t, top):
+        t.done()
+    return scenario
+
+
+def scenario_dir() -> Path:
+    """Folder of the shipped scenarios."""
+    return Path(str(resources.files("synergy_core") / "scenarios"))
+
+
+def available() -> dict[str, str]:
+    """Shipped scenarios: name -> one-line description."""
+    out = {}
+    for path in sorted(scenario_dir().glob("*.toml")):
+        data = tomllib.loads(path.read_text())
+        out[path.stem] = str(data.get("description", "")).strip().splitlines()[0]
+    return out
+
+
+def resolve(path_or_name: str | Path) -> Path:
+    """A scenario file: an existing path, or the shipped scenario of that name."""
+    path = Path(path_or_name)
+    if path.is_file():
+        return path
+    shipped = scenario_dir() / f"{path_or_name}.toml"
+    if shipped.is_file():
+        return shipped
+    raise ConfigError(
+        f"no scenario file {str(path_or_name)!r} and no shipped scenario of that name; "
+        f"shipped: {', '.join(available())}"
+    )
+
+
+@cache
+def body_library(spec: str) -> CycleLibrary:
+    """Gait-cycle library from a dataset clip, ``"dataset:clip"`` (cached per process)."""
+    from synergy_core.datasets import load_dataset
+    from synergy_core.gait import cycle_set
+
+    dataset, _, clip = spec.partition(":")
+    motions = load_dataset(dataset, clips=[clip] if clip else None)
+    return CycleLibrary.from_cycle_set(cycle_set(motions))
+
+
+def build(scenario: Scenario) -> Crowd:
+    """The :class:`~synergy_core.crowd.Crowd` of a scenario, at time 0."""
+    body = None if scenario.body == "none" else body_library(scenario.body)
+    if body is None:
+        styles = [_NO_BODY_STYLE]
+        for g in scenario.groups:
+            if g.period_s is None or g.speed_m_s is None:
+                raise ConfigError(
+                    f"{scenario.source}: group '{g.name}' needs period_s and speed_m_s "
+                    "when body = 'none'"
+                )
+        period = np.array([1.0])
+        speed = np.array([1.0])
+    else:
+        styles = body.styles
+        period, speed = body.period_s.copy(), body.speed_m_s.copy()
+    # Groups that set their own period or speed get a private copy of their style.
+    weights, morphs, groups, positions, headings, goals = [], [], [], [], [], []
+    rng = np.random.default_rng(scenario.seed)
+    phase0 = []
+    start = 0
+    for gi, g in enumerate(scenario.groups):
+        n = len(g.positions)
+        where = f"{scenario.source} [[group]] '{g.name}'.style"
+        s = 0 if body is None else body.style_index(g.style, where)
+        if g.period_s is not None or g.speed_m_s is not None or body is None:
+            styles = styles + [f"{g.style}@{g.name}"]
+            period = np.append(period, g.period_s if g.period_s else period[s])
+            speed = np.append(speed, g.speed_m_s if g.speed_m_s else speed[s])
+            s = len(styles) - 1
+        weights.append((s, n))
+        if g.near_style is not None:
+            target = body.style_index(g.near_style, where.replace(".style", ".near_style")) \
+                if body is not None else 0
+            morphs.append(
+                StyleMorph(np.arange(start, start + n), target, g.near_distance_m, g.near_gamma)
+            )
+        groups.append(np.full(n, gi))
+        positions.append(g.positions)
+        goals.append(g.goals)
+        heading = np.where(
+            np.isnan(g.goals[:, 0]), g.heading, bearing(np.nan_to_num(g.goals - g.positions))
+        )
+        headings.append(heading)
+        phase0.append(rng.uniform(0, 2 * np.pi, n) if g.phase == "random" else np.zeros(n))
+        start += n
+    S = len(styles)
+    style_weights = np.zeros((scenario.n, S))
+    row = 0
+    for s, n in weights:
+        style_weights[row:row + n, s] = 1.0
+        row += n
+    c = scenario.coupling
+    drive = None
+    if c is not None and c["drive_period_s"] is not None:
+        drive = PeriodicDrive(
+            2 * np.pi / c["drive_period_s"], form="hopf" if scenario.oscillator == "hopf"
+            else "velocity", amplitude=1.0 if scenario.oscillator == "hopf"
+            else 2 * np.sqrt(scenario.vdp["a"]),
+        )
+    return Crowd(
+        positions=np.concatenate(positions),
+        headings=np.concatenate(headings),
+        goals=np.concatenate(goals),
+        style_weights=style_weights,
+        period_s=period,
+        speed_m_s=speed,
+        dt=1.0 / scenario.fps,
+        phase0=np.concatenate(phase0),
+        oscillator=scenario.oscillator,
+        vdp=scenario.vdp,
+        coupling=None if c is None else c["graph"],
+        members=None if c is None else c["members"],
+        leader=None if c is None else c["leader"],
+        drive=drive,
+        navigation=scenario.navigation,
+        columns=scenario.columns,
+        goal_radius_m=scenario.goal_radius_m,
+        body=body,
+        morphs=morphs,
+        perturbations=scenario.perturbations,
+        groups=np.concatenate(groups),
+    )
+
+
+def sync_time(dispersion: np.ndarray, dt: float, threshold: float, hold_s: float) -> float | None:
+    """Start of the final stretch with R below ``threshold`` (s), if it lasts ``hold_s``.
+
+    Parameters
+    ----------
+    dispersion : ndarray, shape (F,)
+        Angular dispersion after each step (step f ends at time (f + 1) dt).
+    """
+    above = np.flatnonzero(dispersion >= threshold)
+    first = 0 if len(above) == 0 else above[-1] + 1
+    if first >= len(dispersion) or (len(dispersion) - first) * dt < hold_s:
+        return None
+    return float(first * dt)
+
+
+def metrics(scenario: Scenario, crowd: Crowd) -> dict:
+    """Outcome of a finished run (the ``run.json`` contents).
+
+    Keys: synchronized, sync_time_s (None if never), final_dispersion, min_distance_m,
+    min_column_gap_m, goals_reached (fraction of avatars with a goal; None without
+    goals), contraction (the report of :func:`synergy_core.contraction.analyse`),
+    contraction_bound_holds, expect and agrees (the measured outcome against the
+    scenario's stated prediction).
+    """
+    r = np.asarray(crowd.dispersion)
+    t_sync = sync_time(r, crowd.dt, scenario.sync_threshold, scenario.sync_hold_s) \
+        if len(r) else None
+    has_goal = ~np.isnan(crowd.navigator.goals[:, 0])
+    c = scenario.coupling
+    report = None
+    if c is not None:
+        topology = c["topology"] if c["name"] == "custom" else c["name"]
+        report = analyse(topology, len(c["members"]), c["k"], c["alpha"],
+                         oscillator=scenario.oscillator,
+                         params={"zeta": scenario.vdp["zeta"], "a": scenario.vdp["a"],
+                                 "omega0": float(np.median(crowd.omega))}
+                         if scenario.oscillator == "vdp" else None)
+    out = {
+        "scenario": scenario.name,
+        "n_avatars": crowd.n,
+        "duration_s": crowd.t,
+        "synchronized": t_sync is not None,
+        "sync_time_s": t_sync,
+        "sync_threshold": scenario.sync_threshold,
+        "final_dispersion": float(r[-1]) if len(r) else None,
+        "min_distance_m": crowd.min_distance_m if crowd.n > 1 else None,
+        "min_column_gap_m": crowd.min_column_gap_m if len(scenario.columns) else None,
+        "goals_reached": float(crowd.reached()[has_goal].mean()) if has_goal.any() else None,
+        "contraction": None if report is None else report.as_dict(),
+        "contraction_bound_holds": bool(report is not None and report.holds),
+    }
+    out["expect"] = {k: v for k, v in scenario.expect.items() if v is not None}
+    out["agrees"] = agreement(out, scenario.expect)
+    return out
+
+
+def agreement(result: dict, expect: dict) -> dict:
+    """Per stated prediction, whether the run agrees (bool), and ``all``."""
+    checks = {}
+    if expect.get("synchronized") is not None:
+        t = result["sync_time_s"]
+        within = t is not None and t <= expect["synchronized_within_s"]
+        checks["synchronized"] = within == expect["synchronized"]
+    if expect.get("min_distance_m") is not None:
+        d = result["min_distance_m"]
+        checks["min_distance_m"] = d is not None and d >= expect["min_distance_m"]
+    if expect.get("goals_reached") is not None:
+        g = result["goals_reached"]
+        checks["goals_reached"] = g is not None and g >= expect["goals_reached"]
+    checks["all"] = all(checks.values())
+    return checks
+
+
+def run(scenario: Scenario, duration_s: float | None = None) -> tuple[Crowd, CrowdRecord, dict]:
+    """Simulate a scenario (optionally shortened) and measure it."""
+    crowd = build(scenario)
+    every = max(1, int(round(scenario.fps / scenario.record_fps)))
+    record = crowd.run(scenario.duration_s if duration_s is None else duration_s, every)
+    return crowd, record, metrics(scenario, crowd)
+
+
+def _json_safe(value):
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, (np.floating, float)):
+        return None if not math.isfinite(float(value)) else float(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
+
+
+def save(out: str | Path, scenario: Scenario, crowd: Crowd, record: CrowdRecord,
+         result: dict) -> tuple[Path, Path]:
+    """Write ``out`` (.npz) and the metrics beside it (.json), both atomically.
+
+    The npz holds ``times`` (F,), ``roots`` (F, N, 3), ``headings`` (F, N),
+    ``phases`` (F, N), ``states`` (F, N, 2), ``fps`` (recorded frame rate) and, with
+    a body, ``angles`` (F, N, D), ``positions`` (F, N, J, 3) float32, ``parents``
+    (J,), ``joint_names`` (J,), ``dof_labels`` (D,).
+    """
+    out = Path(out)
+    arrays = {
+        "times": record.times,
+        "roots": record.roots,
+        "headings": record.headings,
+        "phases": record.phases,
+        "states": record.states,
+        "fps": np.asarray(scenario.record_fps),
+    }
+    if crowd.body is not None:
+        arrays.update(
+            angles=record.angles,
+            positions=record.positions.astype(np.float32),
+            parents=crowd.body.skeleton.parents,
+            joint_names=np.asarray(crowd.body.skeleton.names),
+            dof_labels=np.asarray(crowd.body.dof_labels),
+        )
+    with atomic_path(out) as tmp, open(tmp, "wb") as fh:
+        np.savez_compressed(fh, **arrays)
+    js = out.with_suffix(".json")
+    with atomic_path(js) as tmp:
+        tmp.write_text(json.dumps(_json_safe(result), indent=2) + "\n")
+    return out, js
