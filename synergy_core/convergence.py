@@ -47,8 +47,9 @@ RATE_COLUMNS = [
 ]
 SLOPE_COLUMNS = ["topology", "n", "slope_measured", "slope_theory", "ratio", "n_k"]
 
-#: Dispersion below which one simulation counts as synchronised at the end of a run.
-SYNC_R = 1e-3
+#: Dispersion below which a group counts as synchronised: a phase spread of about
+#: 0.07 rad, 1 % of a gait cycle.
+SYNC_R = 0.05
 
 
 def angular_dispersion(phases: np.ndarray) -> np.ndarray:
@@ -532,7 +533,7 @@ def sweep(
     return SweepResult(rates=rates, slopes=slopes(rates), runs=list(runs))
 
 
-def sync_time(t: np.ndarray, r: np.ndarray, threshold: float = 0.05, after: float = 0.0) -> float:
+def sync_time(t: np.ndarray, r: np.ndarray, threshold: float = SYNC_R, after: float = 0.0) -> float:
     """First time from which the dispersion stays below ``threshold`` to the end.
 
     Parameters
@@ -542,8 +543,7 @@ def sync_time(t: np.ndarray, r: np.ndarray, threshold: float = 0.05, after: floa
     r : ndarray, shape (F,)
         Dispersion (e.g. averaged over simulations).
     threshold : float
-        R below which the group counts as synchronised (0.05: a phase spread of
-        about 0.07 rad, 1 % of a gait cycle).
+        R below which the group counts as synchronised (:data:`SYNC_R`).
     after : float
         Only times >= ``after`` count (e.g. the end of a perturbation), s.
 
@@ -611,7 +611,7 @@ def thesis_examples(
     examples: Sequence[ThesisExample] = THESIS_EXAMPLES,
     n_sims: int = 100,
     duration_s: float = 40.0,
-    threshold: float = 0.05,
+    threshold: float = SYNC_R,
     period_s: float = 1.0,
     dt: float = 0.01,
     seed: int = 0,

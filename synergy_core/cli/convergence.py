@@ -20,13 +20,12 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from synergy_core.atomic import atomic_path
 from synergy_core.convergence import (
     ConvergenceError,
     SweepResult,
@@ -66,18 +65,6 @@ def parse_floats(text: str, flag: str) -> list[float]:
     return values
 
 
-def _replace_into(path: Path, write) -> None:
-    """Write a file atomically: ``write(tmp_path)`` in the same folder, then ``os.replace``."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def write_tables(result: SweepResult, out: Path) -> list[Path]:
     """Write rates, slopes and curves as CSV (and Parquet when pyarrow is installed)."""
     out.mkdir(parents=True, exist_ok=True)
@@ -86,11 +73,13 @@ def write_tables(result: SweepResult, out: Path) -> list[Path]:
     written = []
     for name, df in tables.items():
         path = out / f"{name}.csv"
-        _replace_into(path, lambda tmp, df=df: df.to_csv(tmp, index=False))
+        with atomic_path(path) as tmp:
+            df.to_csv(tmp, index=False)
         written.append(path)
         if parquet:
             path = out / f"{name}.parquet"
-            _replace_into(path, lambda tmp, df=df: df.to_parquet(tmp, index=False))
+            with atomic_path(path) as tmp:
+                df.to_parquet(tmp, index=False)
             written.append(path)
     return written
 
@@ -158,7 +147,8 @@ def write_figures(result: SweepResult, out: Path) -> list[Path]:
     for name, fig in figures.items():
         fig.tight_layout()
         path = out / name
-        _replace_into(path, lambda tmp, fig=fig: fig.savefig(tmp, format="png", dpi=120))
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format="png", dpi=120)
         plt.close(fig)
         written.append(path)
     return written
@@ -174,7 +164,8 @@ def _examples(args: argparse.Namespace) -> int:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         path = out / "examples.csv"
-        _replace_into(path, lambda tmp: table.to_csv(tmp, index=False))
+        with atomic_path(path) as tmp:
+            table.to_csv(tmp, index=False)
         print(f"wrote {path}")
     return 0
 
