@@ -1,0 +1,112 @@
+"""Record synthesised avatars and export them as BVH and joint-angle CSV."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from synergy_core.atomic import atomic_path
+from synergy_core.errors import SynergyError
+from synergy_core.gait import angles_to_motion
+from synergy_core.io.bvh import write_bvh
+from synergy_core.motion import Motion
+
+
+class Recording:
+    """Frames of selected avatars of an :class:`~synergy_core.synthesis.OnlineGenerator`.
+
+    Call :meth:`capture` after each ``generator.step()``.
+
+    Parameters
+    ----------
+    generator : OnlineGenerator
+    avatars : sequence of int, optional
+        Which avatars to keep (default all).
+    """
+
+    def __init__(self, generator, avatars=None):
+        self.generator = generator
+        self.avatars = (
+            np.arange(generator.n_avatars) if avatars is None else np.asarray(avatars, np.intp)
+        )
+        self._times: list[float] = []
+        self._angles: list[np.ndarray] = []
+        self._roots: list[np.ndarray] = []
+        self._headings: list[np.ndarray] = []
+
+    def capture(self) -> None:
+        """Store the generator's current frame (angles, root, heading) of the kept avatars."""
+        g = self.generator
+        self._times.append(g.time)
+        self._angles.append(g.angles[self.avatars].copy())
+        self._roots.append(g.root_positions[self.avatars])
+        self._headings.append(g.planter.heading[self.avatars].copy())
+
+    @property
+    def times(self) -> np.ndarray:
+        """Frame times, seconds, shape (F,)."""
+        return np.asarray(self._times)
+
+    @property
+    def angles(self) -> np.ndarray:
+        """DOF angles, radians, shape (F, n_kept, D)."""
+        return np.asarray(self._angles)
+
+    @property
+    def root_positions(self) -> np.ndarray:
+        """Root translations, metres, shape (F, n_kept, 3)."""
+        return np.asarray(self._roots)
+
+    @property
+    def headings(self) -> np.ndarray:
+        """Headings, radians, shape (F, n_kept)."""
+        return np.asarray(self._headings)
+
+    def motion(self, k: int = 0, name: str = "synthesised") -> Motion:
+        """The k-th kept avatar as a :class:`Motion` (root orientation includes the heading)."""
+        if not self._times:
+            raise SynergyError("nothing recorded yet: call capture() after each step")
+        g = self.generator
+        return angles_to_motion(
+            self.angles[:, k],
+            g.skeleton,
+            1.0 / g.dt,
+            labels=list(g.model.dof_labels),
+            root_positions=self.root_positions[:, k],
+            headings=self.headings[:, k],
+            name=name,
+        )
+
+
+def write_angles_csv(
+    path: str | Path, times: np.ndarray, angles: np.ndarray, dof_labels: list[str]
+) -> None:
+    """Joint angles as CSV, atomically: column ``time_s`` then one column per DOF (radians).
+
+    Parameters
+    ----------
+    path : path-like
+    times : ndarray, shape (F,)
+    angles : ndarray, shape (F, D)
+    dof_labels : list of str, length D
+    """
+    angles = np.asarray(angles, dtype=float)
+    if angles.shape != (len(times), len(dof_labels)):
+        raise SynergyError(
+            f"angles must be (F={len(times)}, D={len(dof_labels)}), got {angles.shape}"
+        )
+    frame = pd.DataFrame(angles, columns=list(dof_labels))
+    frame.insert(0, "time_s", np.asarray(times, dtype=float))
+    with atomic_path(path) as tmp:
+        frame.to_csv(tmp, index=False, float_format="%.9g")
+
+
+def export(recording: Recording, bvh_path: str | Path, csv_path: str | Path, k: int = 0) -> Motion:
+    """Write avatar k of a recording as BVH (``synergy_core.io.bvh``) and angle CSV."""
+    motion = recording.motion(k, name=Path(bvh_path).stem)
+    write_bvh(motion, bvh_path)
+    labels = list(recording.generator.model.dof_labels)
+    write_angles_csv(csv_path, recording.times, recording.angles[:, k], labels)
+    return motion

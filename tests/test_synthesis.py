@@ -1,0 +1,214 @@
+"""Online generator on a model learned from real DeepMimic gait."""
+
+import numpy as np
+import pytest
+from synth_support import gait_matrix, gait_model, one_shot_model
+
+from synergy_core.errors import SynergyError
+from synergy_core.kinematics import forward_kinematics
+from synergy_core.mapping import SynergyMapping
+from synergy_core.reconstruction import align_phase, online_cycle, unexplained_variance_pct
+from synergy_core.rotations import rotvec_to_matrix
+from synergy_core.sequences import continuity, morph_sequence
+from synergy_core.synthesis import HeadingFrameKinematics, OnlineGenerator, rotvec_matrices
+
+DT = 1 / 120
+
+
+@pytest.fixture(scope="module")
+def model():
+    return gait_model()
+
+
+@pytest.fixture(scope="module")
+def mapping(model):
+    return SynergyMapping().fit(model.sources, model.periodic)
+
+
+def offline(model, style):
+    """x_i(t) = m_i + sum_j w_ij s_j(t - tau_ij), circular delays, (T, D)."""
+    s = model.style_index(style)
+    k = np.arange(model.T // 2 + 1)
+    S = np.fft.rfft(model.sources, axis=1)
+    shifted = np.fft.irfft(
+        S[None] * np.exp(-2j * np.pi * k * model.delays[s][:, :, None] / model.T), model.T, axis=2
+    )
+    return (model.means[s][:, None] + np.einsum("dj,djt->dt", model.weights[s], shifted)).T
+
+
+def test_fast_kinematics_equal_core_forward_kinematics(model):
+    rng = np.random.default_rng(0)
+    sk = model.skeleton
+    angles = rng.normal(scale=0.7, size=(7, sk.n_joints, 3))
+    angles[:, sk.end_site] = 0.0
+    np.testing.assert_allclose(rotvec_matrices(angles), rotvec_to_matrix(angles), atol=1e-14)
+    ref = forward_kinematics(sk, np.zeros((7, 3)), rotvec_to_matrix(angles))
+    np.testing.assert_allclose(HeadingFrameKinematics(sk).positions(angles), ref, atol=1e-12)
+
+
+def test_online_cycle_matches_offline_model_and_mocap(model, mapping):
+    styles, means, _, _ = gait_matrix()
+    original = means[styles.index("straight")]
+    off = offline(model, "straight")
+    on = align_phase(online_cycle(model, "straight", DT, mapping=mapping), original)
+    uv_off = unexplained_variance_pct(original, off)
+    uv_on = unexplained_variance_pct(original, on)
+    # the online model adds little to the offline model's error (thesis: 6.89 -> 8.62 %)
+    assert uv_on < uv_off + 2.0, (uv_off, uv_on)
+    assert unexplained_variance_pct(off, align_phase(on, off)) < 2.0
+    # and an online cycle in the wrong phase is much worse: the alignment is doing work
+    assert unexplained_variance_pct(original, np.roll(on, 25, axis=0)) > 10 * uv_on
+
+
+def test_table_and_exact_evaluators_agree(model, mapping):
+    runs = {}
+    for ev in ("table", "exact"):
+        g = OnlineGenerator(model, 2, ["straight", "run"], DT, mapping=mapping, evaluator=ev)
+        runs[ev] = np.array([g.step()[0] for _ in range(60)])
+    assert np.abs(runs["table"] - runs["exact"]).max() < 1e-3
+
+
+def test_avatars_are_independent_and_vectorised(model, mapping):
+    styles = ["straight", "turn-left", "run"]
+    phase = np.array([0.0, 0.3, 0.7])
+    crowd = OnlineGenerator(model, 3, styles, DT, mapping=mapping, phase=phase)
+    out = [crowd.step() for _ in range(40)]
+    for a in range(3):
+        one = OnlineGenerator(model, 1, styles[a], DT, mapping=mapping, phase=phase[a : a + 1])
+        single = [one.step() for _ in range(40)]
+        np.testing.assert_allclose([o[0][a] for o in out], [s[0][0] for s in single], atol=1e-12)
+        np.testing.assert_allclose([o[1][a] for o in out], [s[1][0] for s in single], atol=1e-12)
+
+
+def test_step_shapes_and_phase_state(model, mapping):
+    g = OnlineGenerator(model, 4, "straight", DT, mapping=mapping)
+    angles, pos = g.step()
+    assert angles.shape == (4, len(model.dof_labels))
+    assert pos.shape == (4, model.skeleton.n_joints, 3)
+    assert g.phase_state.shape == (4, 2)
+    assert np.shares_memory(g.phase_state, g.osc)
+
+
+def oscillator_phases(g):
+    z = g.mapping.scaled_state(g.osc, g.omega0[:, None])
+    return np.arctan2(z[..., 1], z[..., 0])
+
+
+def cycle_phase_spread(g, period):
+    """Largest phase difference to oscillator 0, averaged over the next cycle (rad)."""
+    diffs = []
+    for _ in range(int(round(period / DT))):
+        g.step()
+        ph = oscillator_phases(g)[0]
+        diffs.append(np.exp(1j * (ph[1:] - ph[0])))
+    return float(np.abs(np.angle(np.mean(diffs, axis=0))).max())
+
+
+def test_coupled_oscillators_resynchronise_after_a_noise_burst(model, mapping):
+    """Thesis 4.3.4: dynamic noise on one oscillator; coupled ones recover, uncoupled don't."""
+    period = model.period_s[0]
+    spreads = {}
+    for k in (0.0, 2.0):
+        rng = np.random.default_rng(5)
+        g = OnlineGenerator(model, 1, "straight", DT, mapping=mapping, k=k)
+        for _ in range(int(0.5 * period / DT)):  # half a cycle of strong noise (4.8)
+            noise = np.zeros((1, 3))
+            noise[0, 1] = rng.normal(scale=500.0)
+            g.step(noise=noise)
+        spreads[k] = [cycle_phase_spread(g, period) for _ in range(4)]  # 4 cycles after
+    # the same burst: uncoupled, the oscillators stay out of phase (neutral phase) ...
+    assert min(spreads[0.0]) > 0.3
+    # ... coupled (4.9), they are back in phase within a few cycles
+    assert spreads[2.0][-1] < 0.02 and spreads[2.0][-2] < 0.02
+
+
+def test_external_coupling_acts_on_the_first_oscillator_only(model, mapping):
+    g = OnlineGenerator(model, 2, "straight", DT, mapping=mapping, k=0.0)
+    h = OnlineGenerator(model, 2, "straight", DT, mapping=mapping, k=0.0)
+    g.step(coupling=np.array([50.0, 0.0]))
+    h.step()
+    assert not np.allclose(g.osc[0, 0], h.osc[0, 0])
+    np.testing.assert_array_equal(g.osc[0, 1:], h.osc[0, 1:])
+    np.testing.assert_array_equal(g.osc[1], h.osc[1])
+
+
+def test_speed_control_changes_the_gait_period(model, mapping):
+    g = OnlineGenerator(model, 1, "straight", DT, mapping=mapping)
+    g.set_speed(1.5)
+    n = int(4 * model.period_s[0] / DT)
+    ys = np.array([g.step() and g.phase_state[0, 0] for _ in range(n)])
+    up = np.flatnonzero((ys[:-1] < 0) & (ys[1:] >= 0))
+    measured = np.diff(up).mean() * DT
+    assert measured == pytest.approx(model.period_s[0] / 1.5, rel=0.02)
+    with pytest.raises(SynergyError, match="speed factor"):
+        g.set_speed(0.0)
+
+
+def test_morph_sequence_is_continuous(model, mapping):
+    seq = morph_sequence(model, seconds=6.0, styles={"turn": "turn-left"})
+    c, rec = continuity(model, seq, DT, mapping)
+    assert c.angle_ratio > 1.8 and c.root_ratio > 1.8, c
+    # the sequence really changes style: the run part is faster than the walking part
+    root = rec.root_positions[:, 0]
+    speed = np.linalg.norm(np.diff(root[:, [0, 2]], axis=0), axis=1) / DT
+    t = rec.times[1:]
+    assert speed[(t > 3.1) & (t < 3.6)].mean() > 1.5 * speed[t < 0.8].mean()
+
+
+def test_one_shot_movement_is_triggered_blended_and_continuous():
+    model = one_shot_model()
+    arms = ["right_shoulder", "left_shoulder"]
+    g = OnlineGenerator(model, 2, "straight", DT, one_shot_joints=arms)
+    ref = OnlineGenerator(model, 2, "straight", DT, mapping=g.mapping, one_shot_joints=arms)
+    n = int(0.6 / DT)
+    for _ in range(n):
+        g.step()
+        ref.step()
+    g.trigger("punch", avatars=[0])
+    diffs, steps = [], []
+    prev = g.angles.copy()
+    for _ in range(int(model.period_s[-1] / DT) + 30):
+        a, _ = g.step()
+        r, _ = ref.step()
+        diffs.append(a - r)
+        steps.append(np.abs(a - prev).max())
+        prev = a.copy()
+    diffs = np.array(diffs)
+    arm = np.array([lab.split(".")[0] in ("right_shoulder", "right_elbow", "left_shoulder",
+                                          "left_elbow") for lab in model.dof_labels])
+    assert np.abs(diffs[:, 0, arm]).max() > 0.05  # the arms move
+    assert np.abs(diffs[:, 0, ~arm]).max() == 0.0  # legs and trunk keep walking unchanged
+    assert np.abs(diffs[:, 1]).max() == 0.0  # the other avatar is not triggered
+    assert g.attractor[0] > 0.98 and g.attractor[1] == 0.0
+    assert max(steps) < 0.2  # no jump at the trigger (rad per frame)
+    with pytest.raises(SynergyError, match="one-shot"):
+        OnlineGenerator(gait_model(), 1, "straight", DT).trigger("straight")
+
+
+def test_state_round_trip_continues_identically(model, mapping, tmp_path):
+    g = OnlineGenerator(model, 3, "straight", DT, mapping=mapping, phase=[0.1, 0.5, 0.9])
+    for _ in range(30):
+        g.step()
+    g.set_morph("straight", "run", 0.4)
+    path = tmp_path / "state.npz"
+    g.save_state(path)
+    expected = [g.step() for _ in range(20)]
+    h = OnlineGenerator(model, 3, "turn-left", DT, mapping=mapping)
+    h.load_state(path)
+    got = [h.step() for _ in range(20)]
+    for (a1, p1), (a2, p2) in zip(expected, got, strict=True):
+        np.testing.assert_array_equal(a1, a2)
+        np.testing.assert_array_equal(p1, p2)
+    with pytest.raises(SynergyError, match="oscillators"):
+        OnlineGenerator(model, 2, "straight", DT, mapping=mapping).load_state(path)
+
+
+def test_bad_arguments(model, mapping):
+    with pytest.raises(SynergyError, match="dt"):
+        OnlineGenerator(model, 1, "straight", 0.5, mapping=mapping)
+    with pytest.raises(SynergyError, match="unknown style"):
+        OnlineGenerator(model, 1, "moonwalk", DT, mapping=mapping)
+    with pytest.raises(SynergyError, match="one style or one per avatar"):
+        OnlineGenerator(model, 3, ["straight", "run"], DT, mapping=mapping)
+    with pytest.raises(SynergyError, match="eta"):
+        OnlineGenerator(model, 1, "straight", DT, mapping=mapping).set_morph("straight", "run", 1.5)
