@@ -252,8 +252,11 @@ class ContractionReport:
     leader_lock: bool | None
 
     def as_dict(self) -> dict:
-        """Plain dict (JSON-serialisable; ``inf`` stays a float)."""
-        return asdict(self)
+        """Plain dict for JSON: non-finite numbers (an unreachable ``bound = inf``) become None."""
+        return {
+            key: None if isinstance(value, float) and not np.isfinite(value) else value
+            for key, value in asdict(self).items()
+        }
 
     def warn_if_violated(self, where: str = "") -> None:
         """Issue a :class:`ContractionWarning` when the bound does not hold.

@@ -37,6 +37,7 @@ def test_disconnected_graph_has_zero_lambda2_and_no_bound():
     assert lambda2(laplacian(a)) == pytest.approx(0.0, abs=1e-12)
     report = analyse(a, k=100.0)
     assert not report.holds and report.bound == np.inf and report.topology == "custom"
+    assert report.as_dict()["bound"] is None  # JSON has no inf
 
 
 @pytest.mark.parametrize(

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -53,10 +52,6 @@ def format_report(report: ContractionReport) -> str:
     return "\n".join(lines)
 
 
-def _json_safe(d: dict) -> dict:
-    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
-
-
 def _run(args: argparse.Namespace) -> int:
     if (args.topology is None) == (args.adjacency is None):
         raise CouplingError("give exactly one of --topology (with --n) or --adjacency FILE")
@@ -68,7 +63,7 @@ def _run(args: argparse.Namespace) -> int:
         params = {"zeta": args.zeta, "a": args.a, "omega0": args.omega0}
     report = analyse(topology, args.n, args.k, args.alpha, args.oscillator, params)
     if args.json:
-        print(json.dumps(_json_safe(report.as_dict())))
+        print(json.dumps(report.as_dict(), allow_nan=False))
     else:
         print(format_report(report))
     return 0
