@@ -1,0 +1,238 @@
+"""C3D marker files (Vicon and most optical systems) through ``ezc3d``.
+
+``ezc3d`` is the maintained C++ reader/writer with Python bindings (prebuilt
+wheels); it handles the binary variants (Intel/DEC/MIPS floats, integer and float
+point storage, parameter groups) that a small parser of our own would not. It is
+an optional extra (``pip install 'synergy-lab[c3d]'``) and imported lazily.
+
+Conventions of the :class:`~synergy_core.markers.Markers` returned: metres (from
+the ``POINT:UNITS`` parameter), y up. C3D files are usually z up (Vicon: the
+``POINT:Y_SCREEN`` parameter is ``+Z``); they are turned into y up with
+``(x, y, z) -> (x, z, -y)``, a proper rotation. Gaps (a negative residual, which
+ezc3d reads as NaN, or all three coordinates exactly zero, the other common
+encoding) become NaN, are counted in ``Markers.gaps`` and reported with a
+:class:`MarkerGapWarning`.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from synergy_core.errors import DataFormatError, require
+from synergy_core.markers import Markers
+
+UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+# (x, y, z) z-up -> (x, z, -y) y-up, and back
+_Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+
+
+class MarkerGapWarning(UserWarning):
+    """Some markers are missing in some frames (the gaps are NaN)."""
+
+
+def _ezc3d():
+    return require("ezc3d", "c3d", "reading and writing C3D marker files")
+
+
+def _parameter(c3d, group: str, name: str):
+    try:
+        return c3d["parameters"][group][name]["value"]
+    except KeyError:
+        return None
+
+
+def _check_not_truncated(path: Path) -> None:
+    """Compare the file size with the data size its header announces.
+
+    ezc3d 1.7.2 does not return on a file cut inside its data section, so this is
+    checked first. Header words (16-bit, 1-based): 1 parameter block, 2 points,
+    3 analog values per frame, 4 and 5 first and last frame, 7-8 scale (negative:
+    4-byte floats, else 2-byte integers), 9 first data block (512-byte blocks).
+    """
+    try:
+        with open(path, "rb") as f:
+            header = f.read(512)
+            size = os.fstat(f.fileno()).st_size
+            f.seek(max(header[0] - 1, 0) * 512 + 3 if header else 0)
+            processor = f.read(1)
+    except OSError as err:
+        raise DataFormatError(f"{path}: cannot read file ({err.strerror or err})") from err
+    if len(header) < 512 or header[1] != 0x50:
+        raise DataFormatError(f"{path}: not a C3D file (no 512-byte header with key 0x50)")
+    # processor type 84 Intel, 85 DEC (little-endian integers), 86 MIPS (big-endian)
+    big = processor == bytes([86])
+    words = np.frombuffer(header[:20], dtype=">i2" if big else "<i2").astype(int)
+    # sign bit of the scale: IEEE little-endian in byte 3, DEC in byte 1, big-endian in byte 0
+    sign_byte = {84: 15, 85: 13, 86: 12}.get(processor[0] if processor else 84, 15)
+    is_float = header[sign_byte] & 0x80
+    n_points, n_analog, first, last, data_block = (int(w) for w in words[[1, 2, 3, 4, 8]])
+    frames = max(last - first + 1, 0) if last >= 0 else 0
+    needed = (data_block - 1) * 512 + frames * (4 * n_points + n_analog) * (4 if is_float else 2)
+    if size < needed:
+        raise DataFormatError(
+            f"{path}: truncated: the header announces {frames} frames of {n_points} points "
+            f"({needed} bytes), the file has {size} bytes"
+        )
+
+
+def read_c3d(path: str | Path, up: str = "auto") -> Markers:
+    """Read the 3-D points of a C3D file.
+
+    Parameters
+    ----------
+    path : path-like
+    up : {"auto", "y", "z"}
+        The file's vertical axis; ``"auto"`` reads ``POINT:Y_SCREEN`` (``+Y`` means
+        y up) and assumes z up (the Vicon convention) otherwise.
+
+    Returns
+    -------
+    Markers
+        Positions (F, M, 3) in metres, y up, NaN in gaps. ``provenance`` holds
+        ``source``, ``format`` ("c3d"), ``units`` and ``up`` of the file.
+
+    Raises
+    ------
+    DataFormatError
+        For an unreadable file, unknown units, no points, or a marker that is
+        missing in every frame (named in the message).
+    """
+    path = Path(path)
+    if up not in ("auto", "y", "z"):
+        raise DataFormatError(f"{path}: up must be 'auto', 'y' or 'z', got {up!r}")
+    ezc3d = _ezc3d()
+    _check_not_truncated(path)
+    try:
+        c3d = ezc3d.c3d(str(path))
+    except Exception as err:  # ezc3d raises bare RuntimeError/IOError on corrupt files
+        raise DataFormatError(f"{path}: not a readable C3D file ({err})") from err
+    points = np.asarray(c3d["data"]["points"], dtype=float)  # (4, M, F)
+    labels = [str(s).strip() for s in (_parameter(c3d, "POINT", "LABELS") or [])]
+    for extra in ("LABELS2", "LABELS3", "LABELS4"):  # more than 255 markers
+        labels += [str(s).strip() for s in (_parameter(c3d, "POINT", extra) or [])]
+    n_markers, n_frames = points.shape[1], points.shape[2]
+    if n_markers == 0 or n_frames == 0:
+        raise DataFormatError(f"{path}: no 3-D points ({n_markers} markers, {n_frames} frames)")
+    if len(labels) < n_markers:
+        raise DataFormatError(
+            f"{path}: POINT:LABELS names {len(labels)} markers, the data has {n_markers}"
+        )
+    labels = labels[:n_markers]
+    units_raw = _parameter(c3d, "POINT", "UNITS")
+    units = str(units_raw[0]).strip().lower() if units_raw else ""
+    if units not in UNIT_SCALES:
+        raise DataFormatError(
+            f"{path}: parameter POINT:UNITS is {units!r}; expected one of {', '.join(UNIT_SCALES)}"
+        )
+    rate_raw = _parameter(c3d, "POINT", "RATE")
+    fps = float(rate_raw[0]) if rate_raw is not None and len(rate_raw) else 0.0
+    if not fps > 0:
+        raise DataFormatError(f"{path}: parameter POINT:RATE is {rate_raw!r}; expected a rate > 0")
+    if up == "auto":
+        screen = _parameter(c3d, "POINT", "Y_SCREEN")
+        up = "y" if screen and str(screen[0]).strip().upper() == "+Y" else "z"
+    xyz = np.ascontiguousarray(np.transpose(points[:3], (2, 1, 0)))  # (F, M, 3)
+    gap = np.isnan(xyz).any(axis=2) | np.all(xyz == 0.0, axis=2)
+    xyz[gap] = np.nan
+    xyz *= UNIT_SCALES[units]
+    if up == "z":
+        xyz = xyz @ _Z_UP_TO_Y_UP.T
+    empty = [label for label, g in zip(labels, gap.all(axis=0), strict=True) if g]
+    if empty:
+        raise DataFormatError(
+            f"{path}: marker(s) {', '.join(empty)} missing in every frame (all NaN or zero)"
+        )
+    markers = Markers(
+        labels=tuple(labels),
+        positions=xyz,
+        fps=fps,
+        name=path.stem,
+        provenance={"source": str(path), "format": "c3d", "units": units, "up": up},
+    )
+    gaps = {label: n for label, n in markers.gaps.items() if n}
+    if gaps:
+        listed = ", ".join(f"{label} ({n} frames)" for label, n in gaps.items())
+        warnings.warn(
+            f"{path}: {len(gaps)} of {n_markers} markers have gaps (set to NaN): {listed}",
+            MarkerGapWarning,
+            stacklevel=2,
+        )
+    return markers
+
+
+def write_c3d(markers: Markers, path: str | Path, units: str = "mm") -> None:
+    """Write markers as a C3D file (z up, Vicon convention), atomically.
+
+    Gaps (NaN) are written as the C3D gap code (residual -1, coordinates 0).
+
+    Parameters
+    ----------
+    markers : Markers
+        Positions in metres, y up.
+    path : path-like
+    units : {"mm", "cm", "m"}
+        ``POINT:UNITS`` of the file.
+    """
+    path = Path(path)
+    if units not in UNIT_SCALES:
+        raise DataFormatError(f"{path}: unknown units {units!r}; use mm, cm or m")
+    ezc3d = _ezc3d()
+    xyz = markers.positions @ _Z_UP_TO_Y_UP / UNIT_SCALES[units]  # y-up metres -> z-up units
+    gap = np.isnan(xyz).any(axis=2)  # (F, M)
+    points = np.ones((4, markers.n_markers, markers.n_frames))
+    points[:3] = np.where(gap[..., None], 0.0, xyz).transpose(2, 1, 0)
+    residuals = np.where(gap.T, -1.0, 0.0)[None]
+    c3d = ezc3d.c3d()
+    c3d["parameters"]["POINT"]["RATE"]["value"] = [float(markers.fps)]
+    c3d["parameters"]["POINT"]["LABELS"]["value"] = tuple(markers.labels)
+    c3d["parameters"]["POINT"]["UNITS"]["value"] = [units]
+    c3d.add_parameter("POINT", "X_SCREEN", "+X")
+    c3d.add_parameter("POINT", "Y_SCREEN", "+Z")
+    c3d["data"]["points"] = points
+    c3d["data"]["meta_points"] = {
+        "residuals": residuals,
+        "camera_masks": np.zeros((7, markers.n_markers, markers.n_frames), dtype=bool),
+    }
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".c3d")
+    os.close(fd)
+    try:
+        c3d.write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def marker_table(markers: Markers) -> pd.DataFrame:
+    """Tidy table, one row per frame and marker: frame, time_s, marker, x, y, z (metres)."""
+    F, M = markers.n_frames, markers.n_markers
+    xyz = markers.positions.reshape(F * M, 3)
+    return pd.DataFrame(
+        {
+            "frame": np.repeat(np.arange(F), M),
+            "time_s": np.repeat(markers.times, M),
+            "marker": np.tile(np.array(markers.labels, dtype=object), F),
+            "x": xyz[:, 0],
+            "y": xyz[:, 1],
+            "z": xyz[:, 2],
+        }
+    )
+
+
+def write_marker_csv(markers: Markers, path: str | Path) -> None:
+    """Write :func:`marker_table` as CSV, atomically (gaps are empty cells)."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".csv")
+    try:
+        with os.fdopen(fd, "w", newline="") as f:
+            marker_table(markers).to_csv(f, index=False, float_format="%.9g")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
