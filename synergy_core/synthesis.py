@@ -99,8 +99,8 @@ class OnlineGenerator:
         self.dt = float(dt)
         self.k = float(k)
         self.evaluator = evaluator
-        self.mapping = mapping if mapping is not None else SynergyMapping().fit(
-            model.sources, model.periodic
+        self.mapping = (
+            mapping if mapping is not None else SynergyMapping().fit(model.sources, model.periodic)
         )
         self.P = self.mapping.periodic_index_
         self.O = self.mapping.one_shot_index_
@@ -134,8 +134,8 @@ class OnlineGenerator:
     # -- set-up helpers -----------------------------------------------------------------
     def _dt_check(self) -> None:
         mu, a = self.mapping.zeta_ratio, self.mapping.a
-        omega_max = MAX_SPEED_FACTOR * self.mapping.cycle_period_ / float(
-            np.min(self.model.period_s)
+        omega_max = (
+            MAX_SPEED_FACTOR * self.mapping.cycle_period_ / float(np.min(self.model.period_s))
         )
         rate = van_der_pol_rate(mu * omega_max, a, omega_max, self.k, len(self.P))
         check_step(self.dt, rate)

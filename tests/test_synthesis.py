@@ -174,8 +174,12 @@ def test_one_shot_movement_is_triggered_blended_and_continuous():
         steps.append(np.abs(a - prev).max())
         prev = a.copy()
     diffs = np.array(diffs)
-    arm = np.array([lab.split(".")[0] in ("right_shoulder", "right_elbow", "left_shoulder",
-                                          "left_elbow") for lab in model.dof_labels])
+    arm = np.array(
+        [
+            lab.split(".")[0] in ("right_shoulder", "right_elbow", "left_shoulder", "left_elbow")
+            for lab in model.dof_labels
+        ]
+    )
     assert np.abs(diffs[:, 0, arm]).max() > 0.05  # the arms move
     assert np.abs(diffs[:, 0, ~arm]).max() == 0.0  # legs and trunk keep walking unchanged
     assert np.abs(diffs[:, 1]).max() == 0.0  # the other avatar is not triggered
