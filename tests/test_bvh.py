@@ -149,7 +149,7 @@ def test_write_read_round_trip(takes, clip, tmp_path):
         np.testing.assert_allclose(back.rotations, motion.rotations, rtol=0, atol=1e-12)
         np.testing.assert_allclose(back.root_positions, motion.root_positions, rtol=0, atol=1e-12)
         np.testing.assert_allclose(back.positions(), motion.positions(), rtol=0, atol=1e-12)
-    assert not list(tmp_path.glob(".*.tmp"))  # no temp files left behind
+    assert len(list(tmp_path.iterdir())) == 2  # no temporary files left behind
 
 
 def test_write_motion_built_elsewhere(tmp_path):

@@ -33,14 +33,13 @@ the file and the line (or frame).
 
 from __future__ import annotations
 
-import os
 import re
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from synergy_core.atomic import atomic_path
 from synergy_core.errors import DataFormatError
 from synergy_core.motion import Motion
 from synergy_core.rotations import euler_to_matrix, matrix_to_euler
@@ -459,7 +458,8 @@ def write_bvh(motion: Motion, path: str | Path, units: str = "m") -> None:
     _write_hierarchy(lines, sk, layout, scale, path)
     lines += ["MOTION", f"Frames: {motion.n_frames}", f"Frame Time: {1.0 / motion.fps!r}"]
     lines += [" ".join(map(repr, row)) for row in data.tolist()]
-    _atomic_write_text(path, "\n".join(lines) + "\n")
+    with atomic_path(path) as tmp:
+        tmp.write_text("\n".join(lines) + "\n", encoding="utf-8", newline="\n")
 
 
 def _channel_layout(motion: Motion) -> list[tuple[str, ...]]:
@@ -556,13 +556,3 @@ def _write_hierarchy(lines: list[str], sk: Skeleton, layout, scale: float, path:
         stack.append((j, depth, True))
         stack.extend((c, depth + 1, False) for c in reversed(children[j]))
 
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise

@@ -17,13 +17,13 @@ encoding) become NaN, are counted in ``Markers.gaps`` and reported with a
 from __future__ import annotations
 
 import os
-import tempfile
 import warnings
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from synergy_core.atomic import atomic_path
 from synergy_core.errors import DataFormatError, require
 from synergy_core.markers import Markers
 
@@ -199,14 +199,8 @@ def write_c3d(markers: Markers, path: str | Path, units: str = "mm") -> None:
         "residuals": residuals,
         "camera_masks": np.zeros((7, markers.n_markers, markers.n_frames), dtype=bool),
     }
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".c3d")
-    os.close(fd)
-    try:
-        c3d.write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path, suffix=".c3d") as tmp:
+        c3d.write(str(tmp))
 
 
 def marker_table(markers: Markers) -> pd.DataFrame:
@@ -228,11 +222,5 @@ def marker_table(markers: Markers) -> pd.DataFrame:
 def write_marker_csv(markers: Markers, path: str | Path) -> None:
     """Write :func:`marker_table` as CSV, atomically (gaps are empty cells)."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".csv")
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            marker_table(markers).to_csv(f, index=False, float_format="%.9g")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp:
+        marker_table(markers).to_csv(tmp, index=False, float_format="%.9g")
