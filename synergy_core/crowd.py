@@ -214,6 +214,8 @@ class CrowdRecord:
         First-oscillator phases, radians.
     states : ndarray, shape (F, N, 2)
         First-oscillator states.
+    weights : ndarray, shape (F, N, S)
+        Style morph weights (base style, distance morphs, turning morph).
     angles : ndarray, shape (F, N, D) or None
         DOF angles, radians (None without a body).
     positions : ndarray, shape (F, N, J, 3), float32, or None
@@ -225,6 +227,7 @@ class CrowdRecord:
     headings: list | np.ndarray = field(default_factory=list)
     phases: list | np.ndarray = field(default_factory=list)
     states: list | np.ndarray = field(default_factory=list)
+    weights: list | np.ndarray = field(default_factory=list)
     angles: list | np.ndarray | None = field(default_factory=list)
     positions: list | np.ndarray | None = field(default_factory=list)
 
@@ -270,6 +273,8 @@ class Crowd:
     perturbations : list of Perturbation
     groups : ndarray of int, shape (N,)
         Group label of each avatar (for :class:`StyleMorph`).
+    styles : list of str, length S, optional
+        Names of the S styles (default: the body's, else ``style0``, ...).
     """
 
     def __init__(
@@ -296,6 +301,7 @@ class Crowd:
         morphs: list[StyleMorph] | None = None,
         perturbations: list[Perturbation] | None = None,
         groups: np.ndarray | None = None,
+        styles: list[str] | None = None,
     ) -> None:
         self.positions = np.array(positions, dtype=float)
         n = len(self.positions)
@@ -306,6 +312,13 @@ class Crowd:
         self.period_s = np.asarray(period_s, dtype=float)
         self.speed_m_s = np.asarray(speed_m_s, dtype=float)
         self.body = body
+        if styles is None:
+            styles = (
+                body.styles if body is not None else [f"style{i}" for i in range(len(period_s))]
+            )
+        if len(styles) != self.base_weights.shape[1] or len(styles) != len(self.period_s):
+            raise ConfigError("style_weights, period_s and styles must agree on the styles")
+        self.styles = list(styles)
         self.navigator = Navigator(headings, goals, navigation, columns, goal_radius_m)
         self.morphs = list(morphs or [])
         self.perturbations = list(perturbations or [])
@@ -438,14 +451,13 @@ class Crowd:
 
     def frame(self) -> dict[str, np.ndarray]:
         """The current state as arrays: roots (N,3), headings, phases, states, angles, positions."""
-        roots = np.stack(
-            [self.positions[:, 0], np.zeros(self.n), self.positions[:, 1]], axis=-1
-        )
+        roots = np.stack([self.positions[:, 0], np.zeros(self.n), self.positions[:, 1]], axis=-1)
         out = {
             "roots": roots,
             "headings": self.navigator.heading.copy(),
             "phases": self.phases(),
             "states": self.state.copy(),
+            "weights": self.weights.copy(),
         }
         if self.body is not None:
             dof = self.body.angles(self.phases(), self.weights)
@@ -477,6 +489,7 @@ class Crowd:
             headings=rec["headings"],
             phases=rec["phases"],
             states=rec["states"],
+            weights=rec["weights"],
             angles=rec.get("angles"),
             positions=rec.get("positions"),
         )

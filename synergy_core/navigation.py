@@ -119,8 +119,14 @@ class NavigationParams:
                 f"navigation.slow_distance_m ({self.slow_distance_m!r}) must exceed "
                 f"navigation.stop_distance_m ({self.stop_distance_m!r})"
             )
-        for name in ("gain_goal", "gain_avoid", "gain_predict", "body_radius_m", "stop_distance_m",
-                     "pass_bias"):
+        for name in (
+            "gain_goal",
+            "gain_avoid",
+            "gain_predict",
+            "body_radius_m",
+            "stop_distance_m",
+            "pass_bias",
+        ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise ConfigError(f"navigation.{name} must be a non-negative number, got {value!r}")
@@ -217,7 +223,11 @@ def avoid_avatars(
     d = positions[j] - positions[i]
     dist = np.linalg.norm(d, axis=-1)
     h = repeller(
-        phi[i], bearing(d) + params.pass_bias, dist, params, params.avoid_range_m,
+        phi[i],
+        bearing(d) + params.pass_bias,
+        dist,
+        params,
+        params.avoid_range_m,
         angular_half_width(2 * params.body_radius_m, dist),
     )
     return np.bincount(i, weights=h, minlength=len(phi))
@@ -343,7 +353,11 @@ class Columns:
         i, c, d, gap = self.near(positions, params)
         reach = self.radii[c] + params.body_radius_m
         h = repeller(
-            phi[i], bearing(d) + params.pass_bias, gap, params, params.avoid_range_m,
+            phi[i],
+            bearing(d) + params.pass_bias,
+            gap,
+            params,
+            params.avoid_range_m,
             angular_half_width(reach, np.linalg.norm(d, axis=-1)),
         )
         return np.bincount(i, weights=h, minlength=len(phi))

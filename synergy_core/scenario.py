@@ -77,6 +77,18 @@ class _Table:
             raise self.err(name, f"must be a list of [x, z] pairs of numbers, got {value!r}")
         return arr
 
+    def point(self, name: str, default=...) -> np.ndarray:
+        """One floor point ``[x, z]`` in metres, shape (2,)."""
+        value = self.get(name, list, default)
+        arr = (
+            np.asarray(value, dtype=float)
+            if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+            else np.zeros(0)
+        )
+        if arr.shape != (2,) or not np.all(np.isfinite(arr)):
+            raise self.err(name, f"must be a point [x, z] of two numbers (metres), got {value!r}")
+        return arr
+
     def table(self, name: str, required: bool = False) -> _Table:
         self.used.add(name)
         value = self.data.get(name, None)
@@ -153,14 +165,20 @@ class Scenario:
 
 def _offsets(t: _Table) -> np.ndarray:
     """Group-frame offsets (forward, left) of a 'line' or 'grid' layout, metres."""
-    layout = t.get("layout", str, "line", lambda v: v in ("line", "grid", "explicit"),
-                   "must be 'line', 'grid' or 'explicit'")
+    layout = t.get(
+        "layout",
+        str,
+        "line",
+        lambda v: v in ("line", "grid", "explicit"),
+        "must be 'line', 'grid' or 'explicit'",
+    )
     n = t.get("n", int, check=lambda v: v >= 1, problem="must be a positive integer")
     spacing = t.get("spacing_m", float, 1.5, _positive, "must be a positive distance")
     if layout == "line":  # side by side, abreast of the walking direction
         return np.stack([np.zeros(n), (np.arange(n) - (n - 1) / 2) * spacing], axis=-1)
-    cols = t.get("columns", int, int(np.ceil(np.sqrt(n))), lambda v: v >= 1,
-                 "must be a positive integer")
+    cols = t.get(
+        "columns", int, int(np.ceil(np.sqrt(n))), lambda v: v >= 1, "must be a positive integer"
+    )
     stagger = t.get("stagger", bool, False)
     r, c = np.divmod(np.arange(n), cols)
     left = (c - (cols - 1) / 2 + 0.5 * (r % 2) * stagger) * spacing
@@ -181,21 +199,26 @@ def _group(t: _Table, index: int) -> Group:
         t.get("layout", str)
         pos = t.points("positions")
     else:
-        origin = t.points("origin", [[0.0, 0.0]])[0]
+        origin = t.point("origin", [0.0, 0.0])
         pos = origin + _rotate(_offsets(t), heading)
     jitter = t.get("jitter_m", float, 0.0, lambda v: v >= 0, "must be >= 0")
     rng = np.random.default_rng(t.get("seed", int, index))
     pos = pos + rng.normal(0.0, jitter, pos.shape)
     n = len(pos)
-    goal = t.get("goal", str, "none", lambda v: v in ("none", "ahead", "offset", "explicit"),
-                 "must be 'none', 'ahead', 'offset' or 'explicit'")
+    goal = t.get(
+        "goal",
+        str,
+        "none",
+        lambda v: v in ("none", "ahead", "offset", "explicit"),
+        "must be 'none', 'ahead', 'offset' or 'explicit'",
+    )
     if goal == "none":
         goals = np.full((n, 2), np.nan)
     elif goal == "ahead":
         dist = t.get("goal_distance_m", float, check=_positive, problem="must be positive")
         goals = pos + dist * np.array([np.cos(heading), -np.sin(heading)])
     elif goal == "offset":
-        goals = pos + t.points("goal_offset")[0]
+        goals = pos + t.point("goal_offset")
     else:
         goals = t.points("goals")
         if len(goals) != n:
@@ -208,8 +231,13 @@ def _group(t: _Table, index: int) -> Group:
         goals=goals,
         speed_m_s=t.get("speed_m_s", float, None, _positive, "must be a positive speed"),
         period_s=t.get("period_s", float, None, _positive, "must be a positive period"),
-        phase=t.get("phase", str, "random", lambda v: v in ("random", "equal"),
-                    "must be 'random' or 'equal'"),
+        phase=t.get(
+            "phase",
+            str,
+            "random",
+            lambda v: v in ("random", "equal"),
+            "must be 'random' or 'equal'",
+        ),
         near_style=t.get("near_style", str, None),
         near_distance_m=t.get("near_distance_m", float, 4.0, _positive, "must be positive"),
         near_gamma=t.get("near_gamma", float, 2.0, _positive, "must be positive"),
@@ -223,10 +251,10 @@ def _coupling(t: _Table, n: int) -> dict | None:
         return None
     out = {
         "k": t.get("k", float, check=math.isfinite, problem="must be a finite gain"),
-        "alpha": t.get("alpha", float, 0.0, lambda v: math.isfinite(v) and v >= 0,
-                       "must be >= 0"),
-        "leader": t.get("leader", int, None, lambda v: 0 <= v < n,
-                        f"must be an avatar index in 0..{n - 1}"),
+        "alpha": t.get("alpha", float, 0.0, lambda v: math.isfinite(v) and v >= 0, "must be >= 0"),
+        "leader": t.get(
+            "leader", int, None, lambda v: 0 <= v < n, f"must be an avatar index in 0..{n - 1}"
+        ),
         "drive_period_s": t.get("drive_period_s", float, None, _positive, "must be positive"),
     }
     if out["leader"] is not None and out["drive_period_s"] is not None:
@@ -294,8 +322,9 @@ def load(path_or_name: str | Path) -> Scenario:
     perturbations = []
     for t in top.tables("perturbation"):
         p = Perturbation(
-            avatar=t.get("avatar", int, check=lambda v: 0 <= v < n,
-                         problem=f"must be in 0..{n - 1}"),
+            avatar=t.get(
+                "avatar", int, check=lambda v: 0 <= v < n, problem=f"must be in 0..{n - 1}"
+            ),
             t_on=t.get("t_on", float, check=math.isfinite, problem="must be a time in s"),
             t_off=t.get("t_off", float, check=lambda v: not math.isnan(v), problem="not a time"),
             frequency_scale=t.get("frequency_scale", float, check=_positive, problem="must be > 0"),
@@ -321,11 +350,13 @@ def load(path_or_name: str | Path) -> Scenario:
     expect = top.table("expect")
     exp = {
         "synchronized": expect.get("synchronized", bool, None),
-        "synchronized_within_s": expect.get("synchronized_within_s", float, None, _positive,
-                                            "must be positive"),
+        "synchronized_within_s": expect.get(
+            "synchronized_within_s", float, None, _positive, "must be positive"
+        ),
         "min_distance_m": expect.get("min_distance_m", float, None, _positive, "must be > 0"),
-        "goals_reached": expect.get("goals_reached", float, None, lambda v: 0 <= v <= 1,
-                                    "must be a fraction in [0, 1]"),
+        "goals_reached": expect.get(
+            "goals_reached", float, None, lambda v: 0 <= v <= 1, "must be a fraction in [0, 1]"
+        ),
     }
     if (exp["synchronized"] is None) != (exp["synchronized_within_s"] is None):
         raise expect.err("synchronized_within_s", "and 'synchronized' go together")
@@ -339,8 +370,9 @@ def load(path_or_name: str | Path) -> Scenario:
         record_fps=top.get("record_fps", float, fps, _positive, "must be positive"),
         seed=top.get("seed", int, 0),
         body=top.get("body", str, "walk-take:test"),
-        oscillator=osc.get("kind", str, "hopf", lambda v: v in ("hopf", "vdp"),
-                           "must be 'hopf' or 'vdp'"),
+        oscillator=osc.get(
+            "kind", str, "hopf", lambda v: v in ("hopf", "vdp"), "must be 'hopf' or 'vdp'"
+        ),
         vdp={k: osc.get(k, float, 1.0, _positive, "must be positive") for k in ("zeta", "a")},
         groups=groups,
         coupling=coupling,
@@ -428,8 +460,11 @@ def build(scenario: Scenario) -> Crowd:
             s = len(styles) - 1
         weights.append((s, n))
         if g.near_style is not None:
-            target = body.style_index(g.near_style, where.replace(".style", ".near_style")) \
-                if body is not None else 0
+            target = (
+                body.style_index(g.near_style, where.replace(".style", ".near_style"))
+                if body is not None
+                else 0
+            )
             morphs.append(
                 StyleMorph(np.arange(start, start + n), target, g.near_distance_m, g.near_gamma)
             )
@@ -446,15 +481,15 @@ def build(scenario: Scenario) -> Crowd:
     style_weights = np.zeros((scenario.n, S))
     row = 0
     for s, n in weights:
-        style_weights[row:row + n, s] = 1.0
+        style_weights[row : row + n, s] = 1.0
         row += n
     c = scenario.coupling
     drive = None
     if c is not None and c["drive_period_s"] is not None:
         drive = PeriodicDrive(
-            2 * np.pi / c["drive_period_s"], form="hopf" if scenario.oscillator == "hopf"
-            else "velocity", amplitude=1.0 if scenario.oscillator == "hopf"
-            else 2 * np.sqrt(scenario.vdp["a"]),
+            2 * np.pi / c["drive_period_s"],
+            form="hopf" if scenario.oscillator == "hopf" else "velocity",
+            amplitude=1.0 if scenario.oscillator == "hopf" else 2 * np.sqrt(scenario.vdp["a"]),
         )
     return Crowd(
         positions=np.concatenate(positions),
@@ -478,6 +513,7 @@ def build(scenario: Scenario) -> Crowd:
         morphs=morphs,
         perturbations=scenario.perturbations,
         groups=np.concatenate(groups),
+        styles=styles,
     )
 
 
@@ -506,18 +542,28 @@ def metrics(scenario: Scenario, crowd: Crowd) -> dict:
     scenario's stated prediction).
     """
     r = np.asarray(crowd.dispersion)
-    t_sync = sync_time(r, crowd.dt, scenario.sync_threshold, scenario.sync_hold_s) \
-        if len(r) else None
+    t_sync = (
+        sync_time(r, crowd.dt, scenario.sync_threshold, scenario.sync_hold_s) if len(r) else None
+    )
     has_goal = ~np.isnan(crowd.navigator.goals[:, 0])
     c = scenario.coupling
     report = None
     if c is not None:
         topology = c["topology"] if c["name"] == "custom" else c["name"]
-        report = analyse(topology, len(c["members"]), c["k"], c["alpha"],
-                         oscillator=scenario.oscillator,
-                         params={"zeta": scenario.vdp["zeta"], "a": scenario.vdp["a"],
-                                 "omega0": float(np.median(crowd.omega))}
-                         if scenario.oscillator == "vdp" else None)
+        report = analyse(
+            topology,
+            len(c["members"]),
+            c["k"],
+            c["alpha"],
+            oscillator=scenario.oscillator,
+            params={
+                "zeta": scenario.vdp["zeta"],
+                "a": scenario.vdp["a"],
+                "omega0": float(np.median(crowd.omega)),
+            }
+            if scenario.oscillator == "vdp"
+            else None,
+        )
     out = {
         "scenario": scenario.name,
         "n_avatars": crowd.n,
@@ -576,12 +622,14 @@ def _json_safe(value):
     return value
 
 
-def save(out: str | Path, scenario: Scenario, crowd: Crowd, record: CrowdRecord,
-         result: dict) -> tuple[Path, Path]:
+def save(
+    out: str | Path, scenario: Scenario, crowd: Crowd, record: CrowdRecord, result: dict
+) -> tuple[Path, Path]:
     """Write ``out`` (.npz) and the metrics beside it (.json), both atomically.
 
     The npz holds ``times`` (F,), ``roots`` (F, N, 3), ``headings`` (F, N),
-    ``phases`` (F, N), ``states`` (F, N, 2), ``fps`` (recorded frame rate) and, with
+    ``phases`` (F, N), ``states`` (F, N, 2), ``style_weights`` (F, N, S) over
+    ``styles`` (S,), ``fps`` (recorded frame rate) and, with
     a body, ``angles`` (F, N, D), ``positions`` (F, N, J, 3) float32, ``parents``
     (J,), ``joint_names`` (J,), ``dof_labels`` (D,).
     """
@@ -592,6 +640,8 @@ def save(out: str | Path, scenario: Scenario, crowd: Crowd, record: CrowdRecord,
         "headings": record.headings,
         "phases": record.phases,
         "states": record.states,
+        "style_weights": record.weights,
+        "styles": np.asarray(crowd.styles),
         "fps": np.asarray(scenario.record_fps),
     }
     if crowd.body is not None:

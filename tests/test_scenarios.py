@@ -1,0 +1,160 @@
+"""Scenario TOML validation, shortened thesis examples, crossing groups, simulate CLI."""
+
+import json
+
+import numpy as np
+import pytest
+
+from synergy_core import scenario as sc
+from synergy_core.cli import main
+from synergy_core.errors import ConfigError
+
+MINIMAL = """
+name = "tiny"
+description = "two avatars"
+duration_s = 1.0
+body = "none"
+
+[[group]]
+n = 2
+period_s = 1.0
+speed_m_s = 1.0
+"""
+
+
+def write(tmp_path, text, name="s.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_every_shipped_scenario_validates():
+    names = sc.available()
+    thesis = [n for n in names if n.startswith("thesis-")]
+    assert len(thesis) == 8
+    assert {"crossing-style-change", "columns-50"} <= set(names)
+    for name in names:
+        s = sc.load(name)
+        assert s.name == name and s.n >= 2 and s.duration_s > 0
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda t: t.replace('name = "tiny"\n', ""), "key 'name' is required"),
+        (lambda t: t.replace("duration_s = 1.0", 'duration_s = "long"'), "'duration_s' must be"),
+        (lambda t: t + "colour = 3\n", r"unknown key\(s\) \['colour'\]"),
+        (lambda t: t.replace("n = 2", "n = 0"), "'n' must be a positive integer"),
+        (lambda t: t + "[coupling]\ntopology = 'mesh'\nk = 1.0\n", "unknown coupling topology"),
+        (lambda t: t + "[coupling]\ntopology = 'ring'\nk = 1.0\n", "'topology'"),
+        (lambda t: t + "[coupling]\ntopology = 'chain'\nk = 1.0\nalpha = 0.5\n", "'alpha'"),
+        (lambda t: t + "[navigation]\nsigma_d = -1.0\n", "navigation.sigma_d"),
+        (lambda t: t + "[navigation]\nsigmad = 1.0\n", "sigmad"),
+        (
+            lambda t: (
+                t + "[[perturbation]]\navatar = 5\nt_on = 1.0\nt_off = 2.0\nfrequency_scale = 1.2\n"
+            ),
+            "'avatar' must be in 0..1",
+        ),
+        (
+            lambda t: (
+                t + "[[perturbation]]\navatar = 0\nt_on = 2.0\nt_off = 1.0\nfrequency_scale = 1.2\n"
+            ),
+            "'t_off' must be after t_on",
+        ),
+        (lambda t: t + "[expect]\nsynchronized = true\n", "go together"),
+        (lambda t: t.replace("n = 2", "n = 2\norigin = [1.0]"), "'origin' must be a point"),
+        (lambda t: t + "= broken", "not valid TOML"),
+    ],
+)
+def test_bad_scenarios_name_the_file_and_key(tmp_path, edit, message):
+    path = write(tmp_path, edit(MINIMAL))
+    with pytest.raises(ConfigError, match=message) as info:
+        sc.load(path)
+    assert "s.toml" in str(info.value)
+
+
+def test_unknown_style_is_reported_at_build(tmp_path):
+    text = MINIMAL.replace('body = "none"', 'body = "walk-take:test"') + 'style = "moonwalk"\n'
+    with pytest.raises(ConfigError, match=r"style 'moonwalk'.*available"):
+        sc.build(sc.load(write(tmp_path, text)))
+
+
+def test_unknown_scenario_lists_the_shipped_ones():
+    with pytest.raises(ConfigError, match="thesis-1-all-to-all-fulfils"):
+        sc.load("no-such-scenario")
+
+
+def test_sync_time_is_the_start_of_the_final_settled_stretch():
+    r = np.array([0.5, 0.01, 0.2, 0.04, 0.03, 0.02, 0.01])
+    assert sc.sync_time(r, 0.5, 0.05, 1.0) == pytest.approx(1.5)
+    assert sc.sync_time(r, 0.5, 0.05, 3.0) is None  # not held long enough
+    assert sc.sync_time(np.full(4, 0.3), 0.5, 0.05, 0.5) is None
+
+
+@pytest.mark.parametrize(
+    ("name", "holds"),
+    [
+        ("thesis-1-all-to-all-fulfils", True),
+        ("thesis-2-all-to-all-violates", False),
+        ("thesis-4-chain-fulfils", True),
+        ("thesis-6-leader-uncoupled", False),
+        ("thesis-7-leader-fulfils", True),
+    ],
+)
+def test_thesis_examples_agree_with_the_contraction_bound(name, holds):
+    s = sc.load(name)
+    _, _, result = sc.run(s, duration_s=12.0)
+    assert result["contraction_bound_holds"] is holds
+    within = s.expect["synchronized_within_s"]
+    synced_in_time = result["sync_time_s"] is not None and result["sync_time_s"] <= within
+    assert synced_in_time is holds
+    assert result["agrees"]["synchronized"]
+
+
+def test_negative_coupling_never_coordinates():
+    _, _, result = sc.run(sc.load("thesis-3-all-to-all-negative"), duration_s=10.0)
+    assert not result["synchronized"] and result["final_dispersion"] > 0.3
+
+
+def test_crossing_groups_keep_their_distance_change_style_and_arrive():
+    s = sc.load("crossing-style-change")
+    crowd, record, result = sc.run(s, duration_s=45.0)
+    assert result["goals_reached"] == 1.0
+    assert result["min_distance_m"] >= s.expect["min_distance_m"]
+    crouched = crowd.body.style_index("slow-crouched")
+    straight = crowd.body.style_index("straight")
+    # group A walks straight at the start; near B it is mostly slow-crouched
+    assert crowd.base_weights[0, straight] == 1.0
+    assert crowd.base_weights[6, crouched] == 1.0
+    gap = np.abs(record.roots[:, :6, 0].mean(axis=1) - record.roots[:, 6:, 0].mean(axis=1))
+    meet = int(np.argmin(gap))
+    assert record.times[meet] > 5.0
+    near, far = record.weights[meet], record.weights[0]
+    assert near[:6, crouched].mean() > 0.5 and near[6:, straight].mean() > 0.5
+    assert far[:6, crouched].max() < 0.05 and far[6:, straight].max() < 0.05
+
+
+def test_simulate_writes_npz_and_json(tmp_path, capsys):
+    out = tmp_path / "run.npz"
+    rc = main(["simulate", "thesis-7-leader-fulfils", "-o", str(out), "--duration", "2"])
+    assert rc == 0
+    data = np.load(out)
+    F, N = data["phases"].shape
+    assert N == 5 and F == 121
+    J = len(data["joint_names"])
+    assert data["positions"].shape == (F, N, J, 3) and data["positions"].dtype == np.float32
+    assert data["parents"].shape == (J,) and float(data["fps"]) == 60.0
+    for key in ("roots", "headings", "angles", "times"):
+        assert len(data[key]) == F
+    metrics = json.loads(out.with_suffix(".json").read_text())
+    for key in ("synchronized", "sync_time_s", "min_distance_m", "goals_reached"):
+        assert key in metrics
+    assert metrics["contraction_bound_holds"] is True
+    assert '"synchronized"' in capsys.readouterr().out
+
+
+def test_simulate_list_and_missing_output(capsys):
+    assert main(["simulate", "--list"]) == 0
+    assert "columns-50" in capsys.readouterr().out
+    assert main(["simulate", "thesis-1-all-to-all-fulfils"]) == 2
