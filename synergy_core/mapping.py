@@ -269,7 +269,12 @@ class SynergyMapping(BaseEstimator):
         zz = np.broadcast_to(z[:, :, None, :], (self.n_r, self.n_theta, n_p, 2))
         self.polar_table_ = np.ascontiguousarray(
             np.moveaxis(self.periodic_regressor_.predict(zz), -1, 0)
-        )  # (n_p, n_r, n_theta)
+        )  # (n_p, n_r, n_theta): f_j at radius r_h, polar angle 2 pi g / n_theta
+        # lookup copy over two turns starting at angle -pi, plus one closing column
+        start = self.n_theta // 2
+        idx = (start + np.arange(2 * self.n_theta + 1)) % self.n_theta
+        self._row_stride = 2 * self.n_theta + 1
+        self._flat_table = np.ascontiguousarray(self.polar_table_[:, :, idx]).reshape(-1)
 
     # -- phase plane ----------------------------------------------------------------
     def scaled_state(self, state: np.ndarray, omega0: np.ndarray | float) -> np.ndarray:
@@ -287,7 +292,8 @@ class SynergyMapping(BaseEstimator):
         ndarray, shape (..., 2)
             Points of the scaled phase plane; the limit cycle is close to the unit circle.
         """
-        check_is_fitted(self, "sigma_")
+        if not hasattr(self, "sigma_"):  # cheap check: this runs every synthesis step
+            raise MappingError("this SynergyMapping is not fitted yet; call fit() first")
         return np.stack(
             (state[..., 0] * self.sigma_[0, 0], state[..., 1] * (self.sigma_[1, 1] / omega0)),
             axis=-1,
@@ -313,33 +319,56 @@ class SynergyMapping(BaseEstimator):
         rotated = np.stack((c * x - s * y, s * x + c * y), axis=-1)
         return self.periodic_regressor_.predict(rotated)
 
+    def table_phases(self, phi: np.ndarray) -> np.ndarray:
+        """Delay angles (radians, any value) as table cells in ``[0, n_theta)``.
+
+        Prepared once per style change for :meth:`periodic_table_cells`.
+        """
+        turns = np.asarray(phi, dtype=float) / TWO_PI
+        return (turns - np.floor(turns)) * self.n_theta
+
     def periodic_table(self, z: np.ndarray, phi: np.ndarray) -> np.ndarray:
         """Same as :meth:`periodic_exact` by bilinear interpolation in ``(r, theta)``.
 
         The rotation by ``phi`` is a shift of the polar angle; radii outside
         ``r_range`` are clipped to it. ``phi`` may be any angle.
         """
+        return self.periodic_table_cells(z, self.table_phases(phi))
+
+    def periodic_table_cells(self, z: np.ndarray, phi_cells: np.ndarray) -> np.ndarray:
+        """:meth:`periodic_table` with delay angles from :meth:`table_phases`.
+
+        Parameters
+        ----------
+        z : ndarray, shape (N, n_p, 2)
+        phi_cells : ndarray, shape (N, D, n_p)
+
+        Returns
+        -------
+        ndarray, shape (N, D, n_p)
+        """
         n_p = self.polar_table_.shape[0]
         n_t = self.n_theta
+        stride = self._row_stride
         r0, r1 = self.r_range
         v = (np.hypot(z[..., 0], z[..., 1]) - r0) * ((self.n_r - 1) / (r1 - r0))
         v = np.clip(v, 0.0, self.n_r - 1 - 1e-9)  # (N, n_p)
-        h = v.astype(np.intp)
+        h = np.floor(v)
         fv = (v - h)[:, None, :]
-        row = ((np.arange(n_p) * self.n_r + h) * n_t)[:, None, :]  # flat offset of (j, h, 0)
-        # polar angle in table cells; floor() and a power-of-two mask instead of a float mod
-        u = (np.arctan2(z[..., 1], z[..., 0])[:, None, :] + phi) * (n_t / TWO_PI)
+        # flat position of (source j, radius h, polar angle + pi) in the two-turn table;
+        # polar angle + pi + phi lies in [0, 2 turns), so no wrapping is needed
+        base = (np.arange(n_p) * self.n_r + h) * stride
+        base += (np.arctan2(z[..., 1], z[..., 0]) + np.pi) * (n_t / TWO_PI)
+        u = base[:, None, :] + phi_cells
         cell = np.floor(u)
         fu = u - cell
-        g = cell.astype(np.intp) & (n_t - 1)
-        g1 = (g + 1) & (n_t - 1)
-        flat = self.polar_table_.reshape(-1)
-        lo = row + g
-        lo1 = row + g1
+        lo = cell.astype(np.intp)
+        flat = self._flat_table
         f_lo = flat[lo]
-        f_lo += (flat[lo1] - f_lo) * fu
-        f_hi = flat[lo + n_t]
-        f_hi += (flat[lo1 + n_t] - f_hi) * fu
+        f_lo += (flat[lo + 1] - f_lo) * fu
+        lo += stride
+        f_hi = flat[lo]
+        f_hi += (flat[lo + 1] - f_hi) * fu
         f_lo += (f_hi - f_lo) * fv
         return f_lo
 

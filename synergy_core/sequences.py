@@ -149,13 +149,20 @@ def max_steps(recording: Recording) -> tuple[float, float]:
 
 
 def continuity(
-    model, sequence: Sequence, dt: float = 1 / 120, mapping: SynergyMapping | None = None
+    model,
+    sequence: Sequence,
+    dt: float = 1 / 120,
+    mapping: SynergyMapping | None = None,
+    **generator_args,
 ) -> tuple[Continuity, Recording]:
-    """Run the sequence at dt and dt / 2 and compare the largest per-frame changes."""
+    """Run the sequence at dt and dt / 2 and compare the largest per-frame changes.
+
+    Returns the continuity and the recording at ``dt``.
+    """
     if mapping is None:
         mapping = SynergyMapping().fit(model.sources, model.periodic)
-    rec = run_sequence(model, sequence, dt, mapping)
-    half = run_sequence(model, sequence, dt / 2, mapping)
+    rec = run_sequence(model, sequence, dt, mapping, **generator_args)
+    half = run_sequence(model, sequence, dt / 2, mapping, **generator_args)
     a1, r1 = max_steps(rec)
     a2, r2 = max_steps(half)
     return Continuity(a1, a2, r1, r2), rec

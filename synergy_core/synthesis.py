@@ -193,11 +193,13 @@ class OnlineGenerator:
             self.means, self.weights, self._frequency = p.means, p.weights, p.frequency
             self.phi = delay_angles(p.delays[:, :, self.P], self.model.T)
             self.shift = self.mapping.one_shot_shift(p.delays[:, :, self.O])
+            self._phi_cells = self.mapping.table_phases(self.phi)
         else:
             self.means[idx], self.weights[idx] = p.means, p.weights
             self._frequency[idx] = p.frequency
             self.phi[idx] = delay_angles(p.delays[:, :, self.P], self.model.T)
             self.shift[idx] = self.mapping.one_shot_shift(p.delays[:, :, self.O])
+            self._phi_cells[idx] = self.mapping.table_phases(self.phi[idx])
         self._update_omega(idx, rescale)
 
     def _update_omega(self, idx: np.ndarray, rescale: bool) -> None:
@@ -304,6 +306,7 @@ class OnlineGenerator:
         self.means = np.array(state["means"], float)
         self.weights = np.array(state["weights"], float)
         self.phi = np.array(state["phi"], float)
+        self._phi_cells = self.mapping.table_phases(self.phi)
         self.shift = np.array(state["shift"], float)
         self.attractor = np.array(state["attractor"], float)
         self._u = np.array(state["u"], float)
@@ -373,7 +376,7 @@ class OnlineGenerator:
         m = self.mapping
         z = m.scaled_state(self.osc, self._omega0[:, None])
         if self.evaluator == "table":
-            f = m.periodic_table(z, self.phi)
+            f = m.periodic_table_cells(z, self._phi_cells)
         else:
             f = m.periodic_exact(z, self.phi)
         x = self.means + np.einsum("ndj,ndj->nd", self.weights[:, :, self.P], f)

@@ -1,0 +1,160 @@
+"""``synergy bench synth``: real-time synthesis speed (angles + FK + propagation).
+
+For each avatar count the generator steps all avatars ``--steps`` times, ``--repeats``
+times; the median time per step gives steps per second. An avatar count runs in
+real time at 120 Hz when one step takes at most 1/120 s. After the listed counts a
+bisection between the largest real-time count and the next one finds the largest
+real-time count. Everything runs on one core (BLAS and OpenMP pools limited to one
+thread). A breakdown of one step into its stages shows where the time goes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from synergy_core.errors import SynergyError
+
+RATE_HZ = 120.0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("synth", help="online synthesis speed: steps/s and real-time avatars")
+    p.add_argument(
+        "--model",
+        metavar="PATH",
+        help="SynergyModel (default: learn one quickly from the deepmimic gait cycles)",
+    )
+    p.add_argument("--avatars", default="1,16,256,4096", help="comma-separated avatar counts")
+    p.add_argument("--steps", type=int, default=30, help="steps per timed run")
+    p.add_argument("--repeats", type=int, default=5, help="timed runs per count (median)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_run)
+
+
+def _median_step_s(model, mapping, n: int, steps: int, repeats: int) -> float:
+    from synergy_core.synthesis import OnlineGenerator
+
+    rng = np.random.default_rng(0)
+    gen = OnlineGenerator(
+        model, n, model.styles[0], 1.0 / RATE_HZ, mapping=mapping, phase=rng.uniform(size=n)
+    )
+    for _ in range(3):
+        gen.step()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            gen.step()
+        times.append((time.perf_counter() - t0) / steps)
+    return float(np.median(times))
+
+
+def stage_breakdown(model, mapping, n: int, steps: int) -> dict[str, float]:
+    """Median milliseconds per step of each stage for n avatars."""
+    from synergy_core.integrate import rk4_step
+    from synergy_core.primitives import van_der_pol
+    from synergy_core.synthesis import OnlineGenerator
+
+    gen = OnlineGenerator(model, n, model.styles[0], 1.0 / RATE_HZ, mapping=mapping)
+    gen.step()
+    N, J = n, gen.skeleton.n_joints
+    omega = gen.omega0[:, None]
+    zeta = mapping.zeta_ratio * omega
+
+    def oscillators():
+        gen.osc = rk4_step(van_der_pol, gen.osc, gen.dt, zeta, mapping.a, omega, gen.k, None)
+
+    def kinematics():
+        rv = np.zeros((N, J * 3))
+        rv[:, gen._dof_flat] = gen.angles
+        return gen._kinematics.positions(rv.reshape(N, J, 3))
+
+    local = kinematics()
+    stages = {
+        "oscillators (RK4)": oscillators,
+        "mapping + mixture (angles)": gen.joint_angles,
+        "forward kinematics": kinematics,
+        "propagation": lambda: gen.planter.step(local),
+    }
+    out = {}
+    for name, fn in stages.items():
+        times = []
+        for _ in range(steps):
+            t0 = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - t0)
+        out[name] = 1e3 * float(np.median(times))
+    return out
+
+
+def _run(args) -> int:
+    from threadpoolctl import threadpool_limits
+
+    from synergy_core.cli.synthesize import load_model
+    from synergy_core.mapping import SynergyMapping
+
+    try:
+        counts = [int(c) for c in args.avatars.split(",")]
+    except ValueError:
+        raise SynergyError(
+            f"--avatars must be comma-separated integers, got {args.avatars!r}"
+        ) from None
+    if not counts or min(counts) < 1:
+        raise SynergyError("--avatars needs positive counts")
+    model = load_model(args.model)
+    mapping = SynergyMapping().fit(model.sources, model.periodic)
+    with threadpool_limits(1):
+        result = {}
+        for n in counts:
+            dt = _median_step_s(model, mapping, n, args.steps, args.repeats)
+            result[n] = dt
+            if not args.json:
+                print(
+                    f"{n:6d} avatars: {1 / dt:9.1f} steps/s, {n / dt:11.0f} avatar-steps/s, "
+                    f"real time at {RATE_HZ:g} Hz: {'yes' if dt <= 1 / RATE_HZ else 'no'}"
+                )
+        realtime = _largest_realtime(model, mapping, result, args)
+        breakdown = stage_breakdown(model, mapping, max(realtime, 1), args.steps * args.repeats)
+    report = {
+        "rate_hz": RATE_HZ,
+        "steps_per_second": {str(n): 1.0 / dt for n, dt in result.items()},
+        "avatar_steps_per_second": {str(n): n / dt for n, dt in result.items()},
+        "realtime_avatars_120hz": realtime,
+        "breakdown_ms_at_realtime_count": breakdown,
+        "repeats": args.repeats,
+        "steps": args.steps,
+        "model_dofs": len(model.dof_labels),
+        "model_sources": int(np.sum(model.periodic)),
+        "joints": model.skeleton.n_joints,
+    }
+    if args.json:
+        print(json.dumps(report))
+    else:
+        print(f"largest number of avatars in real time at {RATE_HZ:g} Hz on one core: {realtime}")
+        print(f"where the time goes at {realtime} avatars (ms per step):")
+        for name, ms in breakdown.items():
+            print(f"  {name:28s} {ms:7.3f}")
+    return 0
+
+
+def _largest_realtime(model, mapping, result: dict[int, float], args) -> int:
+    budget = 1.0 / RATE_HZ
+    ok = [n for n, dt in result.items() if dt <= budget]
+    lo = max(ok) if ok else 0
+    above = [n for n, dt in result.items() if dt > budget and n > lo]
+    hi = min(above) if above else None
+    if hi is None:  # every count is real time: grow until one is not
+        hi = max(lo, 1) * 2
+        while _median_step_s(model, mapping, hi, args.steps, args.repeats) <= budget:
+            lo, hi = hi, hi * 2
+    while hi - lo > max(1, lo // 50):  # to 2 %
+        mid = (lo + hi) // 2
+        if _median_step_s(model, mapping, mid, args.steps, args.repeats) <= budget:
+            lo = mid
+        else:
+            hi = mid
+    return lo

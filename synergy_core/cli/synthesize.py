@@ -1,0 +1,170 @@
+"""``synergy synthesize``: synthesise a sequence online and export it as BVH + CSV.
+
+    synergy synthesize MODEL --sequence morph --seconds 20 --out seq.bvh
+
+writes ``seq.bvh`` (opens in Blender), ``seq.csv`` (time and joint angles) and
+``seq.json`` (measured continuity, foot skating, pelvis motion, speed). With
+``--reconstruction table.csv`` it also writes the reconstruction table of
+straight walking (original vs offline vs online, and a PCA-driven model with
+``--pca-model``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from synergy_core.atomic import atomic_path
+from synergy_core.errors import SynergyError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "synthesize", help="synthesise walking online from a learned model; write BVH + CSV"
+    )
+    p.add_argument("model", metavar="MODEL", help="SynergyModel file or folder (synergy learn)")
+    p.add_argument(
+        "--sequence",
+        choices=("morph", "walk"),
+        default="morph",
+        help="morph: straight -> turning -> run -> straight with a one-shot "
+        "movement mid-walk; walk: steady walking (default morph)",
+    )
+    p.add_argument("--seconds", type=float, default=20.0, help="duration (default 20)")
+    p.add_argument("--fps", type=float, default=120.0, help="synthesis rate in Hz (default 120)")
+    p.add_argument("--out", required=True, metavar="FILE.bvh", help="BVH output")
+    p.add_argument("--csv", metavar="FILE.csv", help="joint-angle CSV (default beside --out)")
+    for role in ("straight", "turn", "run", "one-shot"):
+        p.add_argument(f"--{role}-style", metavar="NAME", help=f"model style for '{role}'")
+    p.add_argument(
+        "--one-shot-joints",
+        metavar="J1,J2",
+        help="joints (with their children) that take the one-shot movement",
+    )
+    p.add_argument("--coupling", type=float, default=2.0, help="intra-avatar coupling k (1/s)")
+    p.add_argument(
+        "--reconstruction",
+        metavar="TABLE.csv",
+        help="also write the reconstruction table of straight walking",
+    )
+    p.add_argument("--pca-model", metavar="MODEL", help="PCA model for the table")
+    p.add_argument("--dataset", default="deepmimic", help="dataset of the original cycles")
+    p.set_defaults(func=_run)
+
+
+def load_model(path):
+    """A SynergyModel from a file or a folder written by ``synergy learn``."""
+    from synergy_core.model import SynergyModel
+
+    return SynergyModel.load(path)
+
+
+def _styles(args) -> dict[str, str]:
+    out = {}
+    for role in ("straight", "turn", "run", "one-shot"):
+        value = getattr(args, f"{role.replace('-', '_')}_style")
+        if value:
+            out[role] = value
+    return out
+
+
+def _run(args) -> int:
+    from synergy_core.mapping import SynergyMapping
+    from synergy_core.propagation import motion_foot_skate, pelvis_vertical
+    from synergy_core.recording import export
+    from synergy_core.sequences import continuity, morph_sequence, pick_style, walk_sequence
+
+    if not args.fps > 0 or not args.seconds > 0:
+        raise SynergyError("--fps and --seconds must be positive")
+    model = load_model(args.model)
+    styles = _styles(args)
+    for name in styles.values():
+        if name not in model.styles:
+            raise SynergyError(f"style {name!r} is not in the model ({', '.join(model.styles)})")
+    if args.sequence == "morph":
+        seq = morph_sequence(model, args.seconds, styles)
+    else:
+        seq = walk_sequence(model, args.seconds, styles.get("straight"))
+    joints = args.one_shot_joints.split(",") if args.one_shot_joints else None
+    mapping = SynergyMapping().fit(model.sources, model.periodic)
+    gen_args = {"k": args.coupling, "one_shot_joints": joints}
+    cont, rec = continuity(model, seq, 1.0 / args.fps, mapping, **gen_args)
+    out = Path(args.out)
+    csv = Path(args.csv) if args.csv else out.with_suffix(".csv")
+    motion = export(rec, out, csv)
+    skate = motion_foot_skate(motion)
+    root = rec.root_positions[:, 0]
+    distance = float(np.linalg.norm(np.diff(root[:, [0, 2]], axis=0), axis=1).sum())
+    report = {
+        "model": str(args.model),
+        "sequence": args.sequence,
+        "schedule": {"times_s": list(seq.schedule.times), "styles": list(seq.schedule.styles)},
+        "triggers": [list(t) for t in seq.triggers],
+        "seconds": args.seconds,
+        "fps": args.fps,
+        "frames": int(motion.n_frames),
+        "bvh": str(out),
+        "csv": str(csv),
+        "continuity": {
+            "max_angle_step_rad": cont.max_angle_step_rad,
+            "max_angle_step_half_dt_rad": cont.max_angle_step_half_rad,
+            "angle_ratio": cont.angle_ratio,
+            "max_root_step_m": cont.max_root_step_m,
+            "max_root_step_half_dt_m": cont.max_root_step_half_m,
+            "root_ratio": cont.root_ratio,
+            "continuous": bool(cont.angle_ratio > 1.8 and cont.root_ratio > 1.8),
+        },
+        "foot_skate_m_s": {"mean": skate.mean_m_s, "p95": skate.p95_m_s},
+        "pelvis_vertical_ptp_m": pelvis_vertical(motion),
+        "path_length_m": distance,
+    }
+    if args.reconstruction:
+        straight = styles.get("straight") or pick_style(model, "straight")
+        table = _reconstruction(args, model, straight)
+        with atomic_path(args.reconstruction) as tmp:
+            table.to_csv(tmp, index=False)
+        report["reconstruction"] = table.to_dict(orient="records")
+        print(table.to_string(index=False))
+    with atomic_path(out.with_suffix(".json")) as tmp:
+        tmp.write_text(json.dumps(report, indent=2))
+    c = report["continuity"]
+    print(
+        f"wrote {out} ({motion.n_frames} frames at {args.fps:g} Hz), {csv}, "
+        f"{out.with_suffix('.json')}"
+    )
+    print(
+        f"continuity: largest angle step {c['max_angle_step_rad']:.4f} rad "
+        f"(ratio dt/(dt/2) {c['angle_ratio']:.3f}), largest root step "
+        f"{c['max_root_step_m']:.4f} m (ratio {c['root_ratio']:.3f}); "
+        f"{'continuous' if c['continuous'] else 'JUMPS'}"
+    )
+    print(
+        f"foot skate: mean {skate.mean_m_s:.4f} m/s, p95 {skate.p95_m_s:.4f} m/s; "
+        f"pelvis vertical {report['pelvis_vertical_ptp_m']:.3f} m; path {distance:.1f} m"
+    )
+    return 0
+
+
+def _reconstruction(args, model, style: str):
+    from synergy_core import gait
+    from synergy_core.datasets import load_dataset
+    from synergy_core.reconstruction import reconstruction_table
+
+    pca = load_model(args.pca_model) if args.pca_model else None
+    clips = model.provenance.get("clips")
+    motions = load_dataset(args.dataset)
+    if clips:
+        motions = {c: motions[c] for c in clips if c in motions}
+    cycles = gait.cycle_set(motions, T=model.T)
+    names, means = cycles.style_means()
+    if style not in names:
+        raise SynergyError(f"no {style!r} cycles in {args.dataset} (styles: {', '.join(names)})")
+    index = {lab: i for i, lab in enumerate(cycles.dof_labels)}
+    missing = [lab for lab in model.dof_labels if lab not in index]
+    if missing:
+        raise SynergyError(f"the {args.dataset} cycles lack the model's DOFs {missing}")
+    original = means[names.index(style)][:, [index[lab] for lab in model.dof_labels]]
+    return reconstruction_table(original, style, model, pca)
