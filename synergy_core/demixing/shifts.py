@@ -1,0 +1,96 @@
+"""Sub-sample time shifts of source signals, in the Fourier domain.
+
+A shift by ``tau`` samples turns the spectrum S(k) into S(k) exp(-1j omega_k tau)
+with omega_k = 2 pi k / L (DESIGN.md 2). For periodic sources L = T and the shift is
+circular; for non-periodic sources the signal is zero padded to L >= 2T before the
+shift and cropped back to T samples after it, so that the shift is linear and the
+samples shifted in are zeros (DESIGN.md 2, step 3).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def padded_length(T: int) -> int:
+    """FFT length used for linear shifts of T-sample signals: the next even L >= 2T."""
+    return 2 * T
+
+
+def circular_shift(s: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """Circularly shift signals by ``tau`` samples: returns s(t - tau).
+
+    Parameters
+    ----------
+    s : ndarray, shape (..., T)
+        Signals, one period of T samples.
+    tau : ndarray, broadcastable to s.shape[:-1]
+        Delays in samples (real, sub-sample allowed).
+
+    Returns
+    -------
+    ndarray, shape broadcast(s.shape[:-1], tau.shape) + (T,)
+    """
+    T = s.shape[-1]
+    k = np.arange(T // 2 + 1)
+    phase = np.exp(-2j * np.pi * k * np.asarray(tau, float)[..., None] / T)
+    return np.fft.irfft(np.fft.rfft(s, axis=-1) * phase, n=T, axis=-1)
+
+
+def linear_shift(s: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """Shift signals by ``tau`` samples with zeros shifted in: returns s(t - tau), 0 <= t < T.
+
+    Band-limited (Fourier) interpolation on the zero-padded signal of length
+    :func:`padded_length`; ``|tau|`` should stay below T.
+
+    Parameters
+    ----------
+    s : ndarray, shape (..., T)
+    tau : ndarray, broadcastable to s.shape[:-1]
+
+    Returns
+    -------
+    ndarray, shape broadcast(s.shape[:-1], tau.shape) + (T,)
+    """
+    T = s.shape[-1]
+    L = padded_length(T)
+    k = np.arange(L // 2 + 1)
+    phase = np.exp(-2j * np.pi * k * np.asarray(tau, float)[..., None] / L)
+    return np.fft.irfft(np.fft.rfft(s, n=L, axis=-1) * phase, n=L, axis=-1)[..., :T]
+
+
+def shift(s: np.ndarray, tau: np.ndarray, periodic: bool) -> np.ndarray:
+    """Circular shift when ``periodic`` else linear shift (see the two functions)."""
+    return circular_shift(s, tau) if periodic else linear_shift(s, tau)
+
+
+def shifted_sources(sources: np.ndarray, delays: np.ndarray, periodic: np.ndarray) -> np.ndarray:
+    """Every source shifted by every row's delay: s_j(t - tau_ij).
+
+    Parameters
+    ----------
+    sources : ndarray, shape (n, T)
+    delays : ndarray, shape (m, n), samples
+    periodic : ndarray of bool, shape (n,)
+
+    Returns
+    -------
+    ndarray, shape (m, n, T)
+    """
+    out = np.empty(delays.shape + (sources.shape[1],))
+    periodic = np.asarray(periodic, bool)
+    for flag in (True, False):
+        cols = np.flatnonzero(periodic == flag)
+        if cols.size:
+            out[:, cols] = shift(sources[cols], delays[:, cols], flag)
+    return out
+
+
+def mix(sources: np.ndarray, weights: np.ndarray, delays: np.ndarray, periodic) -> np.ndarray:
+    """Anechoic mixture, eq. (4.1) without the means: sum_j w_ij s_j(t - tau_ij).
+
+    Returns
+    -------
+    ndarray, shape (m, T)
+    """
+    return np.einsum("ij,ijt->it", weights, shifted_sources(sources, delays, periodic))
