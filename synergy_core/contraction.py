@@ -330,7 +330,10 @@ def analyse_graph(
     b = graph.leader_mask_.astype(float) if graph.alpha > 0 else np.zeros(graph.n)
     uniform = bool(np.all(b == b[0]))
     proj = v if uniform else None
-    mu_of_k = lambda k: _mu(k, lap_s, graph.alpha, b, proj)  # noqa: E731
+
+    def mu_of_k(k: float) -> float:
+        return _mu(k, lap_s, graph.alpha, b, proj)
+
     mu = mu_of_k(graph.k)
     bound = _threshold(mu_of_k, sup)
     holds = bool(mu > sup - _TOL * max(1.0, abs(sup)))
