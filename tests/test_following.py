@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-from synergy_core.datasets import load_dataset
 from synergy_core.following import (
     DistanceFrequencyCoupling,
     FollowingError,
@@ -18,8 +17,8 @@ P = 0.2  # m per radian of gait phase
 
 
 @pytest.fixture(scope="module")
-def walk_cycle():
-    return load_dataset("deepmimic")["walker/0walk_forward"]
+def walk_cycle(deepmimic):
+    return deepmimic["walker/0walk_forward"]
 
 
 @pytest.mark.parametrize("m", [0.8, -0.8])
