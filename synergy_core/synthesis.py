@@ -125,8 +125,11 @@ class OnlineGenerator:
         self.attractor = np.zeros(N)
         self._u = np.full(N, -1.0)
         self._pulse = np.zeros(N)
-        self._one_shot_style = np.zeros(N, dtype=np.intp)
         self._one_shot_mask = self._joint_mask(one_shot_joints)
+        D, n_o = len(model.dof_labels), len(self.O)
+        self._one_shot_weights = np.zeros((N, D, n_o))  # masked w_io of the triggered style
+        self._one_shot_shift = np.zeros((N, D, n_o))
+        self._one_shot_rest = np.zeros((N, D, n_o))  # f_o at rest, subtracted: no jump
         self.planter = FootPlanter(self.skeleton, N, positions, headings)
         self._kinematics = HeadingFrameKinematics(self.skeleton)
         self.angles = np.zeros((N, len(model.dof_labels)))
@@ -190,15 +193,14 @@ class OnlineGenerator:
         idx = np.arange(self.n_avatars) if avatars is None else avatars
         p = blend_styles(self.model, a, b, eta)
         if avatars is None:
-            self.means, self.weights, self._frequency = p.means, p.weights, p.frequency
+            self.means, self._frequency = p.means, p.frequency
+            self.weights = np.ascontiguousarray(p.weights[:, :, self.P])
             self.phi = delay_angles(p.delays[:, :, self.P], self.model.T)
-            self.shift = self.mapping.one_shot_shift(p.delays[:, :, self.O])
             self._phi_cells = self.mapping.table_phases(self.phi)
         else:
-            self.means[idx], self.weights[idx] = p.means, p.weights
+            self.means[idx], self.weights[idx] = p.means, p.weights[:, :, self.P]
             self._frequency[idx] = p.frequency
             self.phi[idx] = delay_angles(p.delays[:, :, self.P], self.model.T)
-            self.shift[idx] = self.mapping.one_shot_shift(p.delays[:, :, self.O])
             self._phi_cells[idx] = self.mapping.table_phases(self.phi[idx])
         self._update_omega(idx, rescale)
 
@@ -257,7 +259,15 @@ class OnlineGenerator:
             raise SynthesisError("the model has no one-shot (non-periodic) source to trigger")
         idx = self._avatars(avatars)
         s = self.model.style_index(style)
-        self._one_shot_style[idx] = s
+        m = self.mapping
+        w = self.model.weights[s][:, self.O] * self._one_shot_mask[:, None]
+        self._one_shot_weights[idx] = w
+        shift = np.broadcast_to(
+            m.one_shot_shift(self.model.delays[s][:, self.O]), (len(idx),) + w.shape
+        )
+        self._one_shot_shift[idx] = shift
+        rest = np.full((len(idx), len(self.O)), -1.0)
+        self._one_shot_rest[idx] = self._one_shot_eval(rest, shift)
         rate = 2.0 * self.mapping.logit_max_ / float(self.model.period_s[s])
         up = self.attractor[idx] < 0.5
         self._u[idx] = np.where(up, rate, -rate)
@@ -282,11 +292,12 @@ class OnlineGenerator:
             "means": self.means.copy(),
             "weights": self.weights.copy(),
             "phi": self.phi.copy(),
-            "shift": self.shift.copy(),
+            "one_shot_weights": self._one_shot_weights.copy(),
+            "one_shot_shift": self._one_shot_shift.copy(),
+            "one_shot_rest": self._one_shot_rest.copy(),
             "attractor": self.attractor.copy(),
             "u": self._u.copy(),
             "pulse": self._pulse.copy(),
-            "one_shot_style": self._one_shot_style.copy(),
         }
         state.update({f"planter.{k}": v for k, v in self.planter.state_dict().items()})
         return state
@@ -307,11 +318,12 @@ class OnlineGenerator:
         self.weights = np.array(state["weights"], float)
         self.phi = np.array(state["phi"], float)
         self._phi_cells = self.mapping.table_phases(self.phi)
-        self.shift = np.array(state["shift"], float)
+        self._one_shot_weights = np.array(state["one_shot_weights"], float)
+        self._one_shot_shift = np.array(state["one_shot_shift"], float)
+        self._one_shot_rest = np.array(state["one_shot_rest"], float)
         self.attractor = np.array(state["attractor"], float)
         self._u = np.array(state["u"], float)
         self._pulse = np.array(state["pulse"], float)
-        self._one_shot_style = np.array(state["one_shot_style"], np.intp)
         self.planter.load_state_dict(
             {k[len("planter.") :]: v for k, v in state.items() if k.startswith("planter.")}
         )
@@ -371,22 +383,31 @@ class OnlineGenerator:
         self.angles = self.joint_angles()
         return self.angles, self.positions(self.angles)
 
+    def _one_shot_eval(self, ell: np.ndarray, shift: np.ndarray) -> np.ndarray:
+        if self.evaluator == "table":
+            return self.mapping.one_shot_table(ell, shift)
+        return self.mapping.one_shot_exact(ell, shift)
+
     def joint_angles(self) -> np.ndarray:
-        """Mixture 4.1 with the mapped primitive states, radians, shape (N, D)."""
+        """Mixture 4.1 with the mapped primitive states, radians, shape (N, D).
+
+        ``x_i = m_i + sum_j w_ij f_j(H_ij y_j)`` over the periodic sources with the
+        (morphed) gait style, plus, on the one-shot DOFs, the triggered style's
+        ``w_io (f_o(l - shift_io) - f_o(rest))`` (zero until a trigger and after the
+        movement returns). The gait style's own weights on a non-periodic source
+        are not used: that source is driven only by the trigger.
+        """
         m = self.mapping
         z = m.scaled_state(self.osc, self._omega0[:, None])
         if self.evaluator == "table":
             f = m.periodic_table_cells(z, self._phi_cells)
         else:
             f = m.periodic_exact(z, self.phi)
-        x = self.means + np.einsum("ndj,ndj->nd", self.weights[:, :, self.P], f)
+        x = self.means + np.einsum("ndj,ndj->nd", self.weights, f)
         if len(self.O):
             ell = np.broadcast_to(m.logit(self.attractor)[:, None], (self.n_avatars, len(self.O)))
-            rest = np.full_like(ell, -1.0)
-            ev = m.one_shot_table if self.evaluator == "table" else m.one_shot_exact
-            delta = ev(ell, self.shift) - ev(rest, self.shift)
-            w = self.model.weights[self._one_shot_style][:, :, self.O]
-            x += self._one_shot_mask * np.einsum("ndj,ndj->nd", w, delta)
+            delta = self._one_shot_eval(ell, self._one_shot_shift) - self._one_shot_rest
+            x += np.einsum("ndj,ndj->nd", self._one_shot_weights, delta)
         return x
 
     def positions(self, angles: np.ndarray) -> np.ndarray:

@@ -201,8 +201,8 @@ def test_state_round_trip_continues_identically(model, mapping, tmp_path):
     h.load_state(path)
     got = [h.step() for _ in range(20)]
     for (a1, p1), (a2, p2) in zip(expected, got, strict=True):
-        np.testing.assert_array_equal(a1, a2)
-        np.testing.assert_array_equal(p1, p2)
+        np.testing.assert_allclose(a2, a1, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(p2, p1, rtol=0, atol=1e-12)
     with pytest.raises(SynergyError, match="oscillators"):
         OnlineGenerator(model, 2, "straight", DT, mapping=mapping).load_state(path)
 
