@@ -79,11 +79,11 @@ def _run(args: argparse.Namespace) -> int:
           f"median of {args.repeats} runs")
     print(f"  read_bvh        {result['read_bvh_s'] * 1e3:8.1f} ms")
     print(f"  python lines    {result['python_lines_s'] * 1e3:8.1f} ms  "
-          f"(read_bvh {result['speedup_vs_python_lines']:.1f}x faster)")
+          f"(its time / read_bvh's: {result['speedup_vs_python_lines']:.2f})")
     if result["bvhio_s"] is None:
         print("  bvhio           not installed (pip install bvhio to compare)")
     else:
         print(f"  bvhio.readAsBvh {result['bvhio_s'] * 1e3:8.1f} ms  "
-              f"(read_bvh {result['speedup_vs_bvhio']:.1f}x faster)")
+              f"(its time / read_bvh's: {result['speedup_vs_bvhio']:.2f})")
     print(f"  write_bvh       {result['write_bvh_s'] * 1e3:8.1f} ms")
     return 0

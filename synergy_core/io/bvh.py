@@ -4,7 +4,8 @@ A BVH file has a ``HIERARCHY`` (a tree of ``ROOT``/``JOINT``/``End Site`` blocks
 with an ``OFFSET`` and a list of ``CHANNELS`` each) and a ``MOTION`` block (one
 line of numbers per frame, the channels of all joints in file order).
 
-Conventions (those of Biovision, bvhio and Blender):
+Conventions (bvhio's too: world joint positions agree with bvhio 1.5.4 to 1e-6 m
+on ``test.bvh`` and ``test3.bvh``, checked at three frames each):
 
 - Rotation channels are intrinsic Euler angles in degrees, in the order listed:
   ``Zrotation Yrotation Xrotation`` means ``R = Rz(a) @ Ry(b) @ Rx(c)``. Any order,
@@ -15,24 +16,28 @@ Conventions (those of Biovision, bvhio and Blender):
   kinematics); position channels on other joints become
   ``Motion.local_translations``.
 - Units: every length is multiplied by one scale. ``units="auto"`` decides from the
-  longest root-to-leaf chain of the rest skeleton (a human leg or spine of tens of
-  units is centimetres, of hundreds is millimetres, of about one is metres).
+  longest root-to-leaf chain of the rest skeleton, about 1 m in a human: under 10
+  units is metres, under 1000 centimetres, otherwise millimetres.
 
 Why a parser of our own rather than ``bvhio`` (1.5.4, the well-kept general
-reader): bvhio builds one Python object per joint and frame and converts every
-channel through ``glm``; on ``test.bvh`` of the ``walk-take`` dataset (7184 frames,
-22 joints) it takes 0.62 s, against 0.046 s here (median of 5 runs each, measured
-side by side on this machine, 13x faster), and it returns a per-joint object
-graph that would have to be converted to arrays anyway. Here the header is
-parsed token by token (about a hundred lines), and the ``MOTION`` block in one
-go with numpy (``np.fromstring``); per-line value counts are checked with
-vectorised byte arithmetic, so a short or long frame line is still reported with
-its line and frame number. Every defect raises :class:`DataFormatError` naming
-the file and the line (or frame).
+reader, which reads every file here): bvhio builds Python objects per joint and
+keyframe and converts every channel through ``glm``. On ``test.bvh`` of the
+``walk-take`` dataset (7184 frames, 22 joints), measured side by side in one
+process with ``synergy bench bvh`` (median of 7 runs, a shared 2-core machine),
+``bvhio.readAsBvh`` took 0.70 s and :func:`read_bvh` 0.15 s (4.7x; 2.3x in a run
+under heavier load); ``bvhio.readAsHierarchy``, which also builds the transform
+tree, took 16 s. And bvhio's object graph would still have to be converted to
+arrays. Here the header is parsed token by token (about a hundred lines) and the
+``MOTION`` block in one go by numpy's C text reader (``np.loadtxt``); values per
+line are counted with vectorised byte arithmetic, so that a short or long frame
+line is reported with its line and frame number; the Euler angles of all joints
+with the same rotation order are converted in one vectorised call. Every defect
+raises :class:`DataFormatError` naming the file and the line (or frame).
 """
 
 from __future__ import annotations
 
+import io
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -52,8 +57,6 @@ DEFAULT_JOINT_CHANNELS = ("Zrotation", "Xrotation", "Yrotation")
 DEFAULT_ROOT_CHANNELS = ("Xposition", "Yposition", "Zposition") + DEFAULT_JOINT_CHANNELS
 # no bone is longer than 1e9 units (1000 km in mm); larger offsets are corrupt
 _MAX_HEADER_NUMBER = 1e9
-_WHITESPACE = np.zeros(256, dtype=bool)
-_WHITESPACE[[9, 10, 11, 12, 13, 32]] = True  # the bytes str.split() treats as blanks
 # a 6-decimal frame time (0.033333) gives 30.0003 fps; snap to the integer rate
 _FPS_SNAP = 1e-4
 
@@ -271,13 +274,15 @@ def _parse_motion_header(path: Path, rest: bytes, motion_line: int):
 def _parse_frames(path: Path, body: bytes, frames: int, n_channels: int, first_line: int):
     """The frame lines as an array (frames, n_channels), checked line by line."""
     buf = np.frombuffer(body, dtype=np.uint8)
-    space = _WHITESPACE[buf]
-    after_space = np.ones_like(space)
-    after_space[1:] = space[:-1]
-    starts = np.flatnonzero(~space & after_space)
-    newlines = np.flatnonzero(buf == ord("\n"))
-    # line of each value = number of newlines before its first byte
-    per_line = np.bincount(np.searchsorted(newlines, starts), minlength=newlines.size + 1)
+    # Values per line, vectorised: a value starts where a separator byte (any control
+    # byte or space; other control bytes then fail to parse below) is followed by
+    # another byte; the value starts before each newline split them into lines.
+    space = buf <= 32
+    starts = np.flatnonzero(space[:-1] & ~space[1:]) + 1
+    if buf.size and not space[0]:
+        starts = np.concatenate([[0], starts])
+    bounds = np.searchsorted(starts, np.flatnonzero(buf == ord("\n")))
+    per_line = np.diff(bounds, prepend=0, append=starts.size)
     frame_lines = np.flatnonzero(per_line)  # blank lines are skipped
     if n_channels == 0:
         if frame_lines.size:
@@ -305,14 +310,13 @@ def _parse_frames(path: Path, body: bytes, frames: int, n_channels: int, first_l
             f"the file has {frame_lines.size} frame lines"
         )
     try:
-        text = body.decode("ascii")
-        values = np.fromstring(text, dtype=float, sep=" ")
-        ok = values.size == frames * n_channels
-    except (UnicodeDecodeError, ValueError):
+        # numpy's C text reader: faster than np.fromstring, and it checks every row
+        values = np.loadtxt(io.BytesIO(body), dtype=float, comments=None, ndmin=2)
+        ok = values.shape == (frames, n_channels)
+    except ValueError:
         ok = False
     if not ok:
         _raise_first_bad_value(path, body, frame_lines, first_line)
-    values = values.reshape(frames, n_channels)
     bad = ~np.isfinite(values)
     if bad.any():
         f, c = np.argwhere(bad)[0]
