@@ -2,12 +2,17 @@
 
 import numpy as np
 import pytest
-from synth_support import gait_matrix, gait_model, one_shot_model
+from synth_support import gait_matrix, gait_model, one_shot_model, pca_model
 
 from synergy_core.errors import SynergyError
 from synergy_core.kinematics import forward_kinematics
 from synergy_core.mapping import SynergyMapping
-from synergy_core.reconstruction import align_phase, online_cycle, unexplained_variance_pct
+from synergy_core.reconstruction import (
+    align_phase,
+    online_cycle,
+    reconstruction_table,
+    unexplained_variance_pct,
+)
 from synergy_core.rotations import rotvec_to_matrix
 from synergy_core.sequences import continuity, morph_sequence
 from synergy_core.synthesis import HeadingFrameKinematics, OnlineGenerator, rotvec_matrices
@@ -25,17 +30,6 @@ def mapping(model):
     return SynergyMapping().fit(model.sources, model.periodic)
 
 
-def offline(model, style):
-    """x_i(t) = m_i + sum_j w_ij s_j(t - tau_ij), circular delays, (T, D)."""
-    s = model.style_index(style)
-    k = np.arange(model.T // 2 + 1)
-    S = np.fft.rfft(model.sources, axis=1)
-    shifted = np.fft.irfft(
-        S[None] * np.exp(-2j * np.pi * k * model.delays[s][:, :, None] / model.T), model.T, axis=2
-    )
-    return (model.means[s][:, None] + np.einsum("dj,djt->dt", model.weights[s], shifted)).T
-
-
 def test_fast_kinematics_equal_core_forward_kinematics(model):
     rng = np.random.default_rng(0)
     sk = model.skeleton
@@ -47,9 +41,9 @@ def test_fast_kinematics_equal_core_forward_kinematics(model):
 
 
 def test_online_cycle_matches_offline_model_and_mocap(model, mapping):
-    styles, means, _, _ = gait_matrix()
-    original = means[styles.index("straight")]
-    off = offline(model, "straight")
+    matrix = gait_matrix()
+    original = matrix.trials[matrix.style_index("straight")]
+    off = model.reconstruct("straight")
     on = align_phase(online_cycle(model, "straight", DT, mapping=mapping), original)
     uv_off = unexplained_variance_pct(original, off)
     uv_on = unexplained_variance_pct(original, on)
@@ -60,12 +54,37 @@ def test_online_cycle_matches_offline_model_and_mocap(model, mapping):
     assert unexplained_variance_pct(original, np.roll(on, 25, axis=0)) > 10 * uv_on
 
 
+def test_reconstruction_table_rows_and_pca_driven_model(model):
+    matrix = gait_matrix()
+    original = matrix.trials[matrix.style_index("straight")]
+    table = reconstruction_table(original, "straight", model, pca_model(6))
+    assert list(table.columns) == ["model", "unexplained_variance_pct", "n_sources"]
+    assert list(table["model"]) == [
+        "original",
+        "offline anechoic",
+        "online oscillators + SVR",
+        "offline pca",
+        "online PCA-driven oscillators",
+    ]
+    uv = dict(zip(table["model"], table["unexplained_variance_pct"], strict=True))
+    assert uv["original"] == 0.0
+    assert uv["offline anechoic"] == pytest.approx(
+        unexplained_variance_pct(original, model.reconstruct("straight"))
+    )
+    # online synthesis is close to its offline model for both kinds of sources
+    assert uv["online oscillators + SVR"] < uv["offline anechoic"] + 2.0
+    assert uv["online PCA-driven oscillators"] < uv["offline pca"] + 2.0
+    assert list(table["n_sources"]) == [0, 3, 3, 6, 6]
+
+
 def test_table_and_exact_evaluators_agree(model, mapping):
     runs = {}
     for ev in ("table", "exact"):
         g = OnlineGenerator(model, 2, ["straight", "run"], DT, mapping=mapping, evaluator=ev)
         runs[ev] = np.array([g.step()[0] for _ in range(60)])
-    assert np.abs(runs["table"] - runs["exact"]).max() < 1e-3
+    err = np.abs(runs["table"] - runs["exact"]).max()
+    assert err < 2e-3  # radians (0.11 degrees)
+    assert err < 1e-3 * np.ptp(runs["exact"])
 
 
 def test_avatars_are_independent_and_vectorised(model, mapping):
