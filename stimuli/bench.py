@@ -4,9 +4,12 @@ Both renderers draw the same capsules (same tessellation, colours, lights, floor
 anti-aliasing and camera) of the same walkers, side by side in one run:
 
 - ours (``stimuli.render.AvatarRenderer``): one merged mesh for the whole crowd, one
-  draw call, vertices of all capsules from one broadcast expression, uploaded in place;
-- naive: the straightforward scene, one pyrender node per limb, the scene rebuilt
-  every frame (``pyrender.Mesh.from_trimesh`` per limb, new ``Scene``).
+  draw call, vertices of all capsules from one broadcast expression, uploaded in
+  place, colour-only read-back, and (``--shading lambert``, the default) the lean
+  diffuse shader instead of pyrender's PBR shader;
+- naive: the straightforward scene with pyrender's defaults, one pyrender node per
+  limb, the scene rebuilt every frame (``pyrender.Mesh.from_trimesh`` per limb, new
+  ``Scene``), pyrender's PBR shader and its colour-and-depth read-back.
 
 Each configuration is timed ``repeats`` times over ``frames`` frames after one warm-up
 frame; the median frame rate is reported.
@@ -126,8 +129,14 @@ def time_renderer(kind: str, figures: Figures, width: int, height: int, look: Lo
         figures.parents, figures.names, figures.positions[0, 0], look.segments
     )
     bounds = figure_bounds(figures.positions, float(puppet.radii.max()))
-    cls = AvatarRenderer if kind == "ours" else NaiveRenderer
-    renderer = cls(puppet, figures.n_avatars, width, height, rig.projection, look, bounds)
+    if kind == "ours":
+        renderer = AvatarRenderer(
+            puppet, figures.n_avatars, width, height, rig.projection, look, bounds
+        )
+    else:
+        renderer = NaiveRenderer(
+            puppet, figures.n_avatars, width, height, rig.projection, look, bounds
+        )
     try:
         renderer.render(figures.positions[0], poses[0])
         rates = []
@@ -142,16 +151,19 @@ def time_renderer(kind: str, figures: Figures, width: int, height: int, look: Lo
     return float(np.median(rates))
 
 
-def run_benchmark(frames: int = 10, repeats: int = 3, antialias: str = "msaa") -> dict:
+def run_benchmark(
+    frames: int = 10, repeats: int = 3, antialias: str = "msaa", shading: str = "lambert"
+) -> dict:
     """Frame rates of both renderers for 1 and 16 avatars at 640x480 and 1280x720."""
     from stimuli.backend import select_platform
 
     platform = select_platform()
     walker = load_figures("deepmimic:humanoid3d_walk")
-    look = Look(antialias=antialias)
+    look = Look(antialias=antialias, shading=shading)
     result: dict = {
         "platform": platform,
         "antialias": antialias,
+        "shading_ours": shading,
         "frames": frames,
         "repeats": repeats,
         "ours_fps": {},
@@ -182,17 +194,21 @@ def register(sub) -> None:
     p.add_argument(
         "--antialias", choices=("msaa", "none"), default="msaa", help="same for both renderers"
     )
+    p.add_argument(
+        "--shading", choices=("lambert", "pbr"), default="lambert", help="shader of ours"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_main)
 
 
 def _main(args) -> int:
-    result = run_benchmark(args.frames, args.repeats, args.antialias)
+    result = run_benchmark(args.frames, args.repeats, args.antialias, args.shading)
     if args.json:
         print(json.dumps(result))
         return 0
     print(
-        f"render benchmark ({result['platform']}, antialias {result['antialias']}, median of "
+        f"render benchmark ({result['platform']}, antialias {result['antialias']}, "
+        f"shading {result['shading_ours']} vs pyrender's pbr, median of "
         f"{result['repeats']} x {result['frames']} frames)"
     )
     print(f"{'avatars':>8} {'size':>10} {'ours fps':>9} {'naive fps':>10} {'speedup':>8}")

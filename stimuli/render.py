@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -62,6 +63,10 @@ class Look:
         Ambient light level, 0..1.
     background : RGB tuple
         Background colour of avatar scenes, 0..1 (point-light displays are black).
+    shading : {"lambert", "pbr"}
+        ``lambert``: the lean shader of ``stimuli/shaders`` (diffuse + ambient, one
+        bilinear shadow tap), several times cheaper per pixel on the CPU rasteriser;
+        ``pbr``: pyrender's physically based shader with 3x3 PCF shadows.
     antialias : {"msaa", "none"}
         ``msaa``: pyrender's 4x multisampled framebuffer (smooth edges; on the CPU
         rasteriser it costs 2 to 3 times the frame time); ``none``: one sample per pixel.
@@ -81,6 +86,7 @@ class Look:
     light_intensity: float = 3.0
     ambient: float = 0.35
     background: tuple[float, float, float] = (0.62, 0.66, 0.70)
+    shading: str = "lambert"
     antialias: str = "msaa"
     supersample: int = 1
     segments: int = 12
@@ -93,6 +99,8 @@ class Look:
             raise RenderError(
                 f"condition {self.condition!r} is not available in {self.mode} mode; use {allowed}"
             )
+        if self.shading not in ("lambert", "pbr"):
+            raise RenderError(f"shading must be 'lambert' or 'pbr', got {self.shading!r}")
         if self.antialias not in ("msaa", "none"):
             raise RenderError(f"antialias must be 'msaa' or 'none', got {self.antialias!r}")
         if self.supersample < 1 or self.segments < 4 or self.segments % 2:
@@ -126,6 +134,9 @@ class AvatarRenderer:
         self.width, self.height = width, height
         s = look.supersample
         self._renderer = offscreen_renderer(width * s, height * s)
+        if look.shading == "lambert":
+            use_lambert_shader(self._renderer)
+        colour_only_readback(self._renderer)
         self._scene = pyrender.Scene(
             bg_color=[*look.background, 1.0], ambient_light=[look.ambient] * 3
         )
@@ -216,6 +227,63 @@ class AvatarRenderer:
         self.close()
 
 
+SHADER_DIR = Path(__file__).parent / "shaders"
+
+
+def use_lambert_shader(renderer) -> None:
+    """Make a pyrender ``OffscreenRenderer`` shade meshes with ``stimuli/shaders/lambert.*``.
+
+    pyrender looks its programs up by file name in a ``ShaderProgramCache``; this cache
+    answers the forward-pass request (``mesh.vert``/``mesh.frag``) with the lean shader
+    and leaves every other program (shadow depth passes) to pyrender's files.
+    """
+    from pyrender.shader_program import ShaderProgramCache
+
+    class LambertCache(ShaderProgramCache):
+        def get_program(self, vertex_shader, fragment_shader, geometry_shader=None,
+                        defines=None):  # fmt: skip
+            if (vertex_shader, fragment_shader) == ("mesh.vert", "mesh.frag"):
+                vertex_shader = str(SHADER_DIR / "lambert.vert")
+                fragment_shader = str(SHADER_DIR / "lambert.frag")
+            return super().get_program(vertex_shader, fragment_shader, geometry_shader, defines)
+
+    renderer._renderer._program_cache = LambertCache()
+
+
+def colour_only_readback(renderer) -> None:
+    """Make a pyrender ``OffscreenRenderer`` read back the colour image only.
+
+    pyrender 0.1.45 also reads the depth buffer every frame and converts it to metres
+    in numpy (about 30 ms per frame at 1280x720); stimuli never use it, so the read
+    is replaced by a colour-only one and ``render`` returns ``(colour, None)``.
+    """
+    from OpenGL.GL import (
+        GL_COLOR_BUFFER_BIT,
+        GL_DRAW_FRAMEBUFFER,
+        GL_LINEAR,
+        GL_READ_FRAMEBUFFER,
+        GL_RGB,
+        GL_UNSIGNED_BYTE,
+        glBindFramebuffer,
+        glBlitFramebuffer,
+        glReadPixels,
+    )
+
+    inner = renderer._renderer
+
+    def read_colour(scene, flags):
+        w, h = inner._main_fb_dims
+        glBindFramebuffer(GL_READ_FRAMEBUFFER, inner._main_fb_ms)
+        glBindFramebuffer(GL_DRAW_FRAMEBUFFER, inner._main_fb)
+        glBlitFramebuffer(0, 0, w, h, 0, 0, w, h, GL_COLOR_BUFFER_BIT, GL_LINEAR)
+        glBindFramebuffer(GL_READ_FRAMEBUFFER, inner._main_fb)
+        buf = glReadPixels(0, 0, w, h, GL_RGB, GL_UNSIGNED_BYTE)
+        colour = np.frombuffer(buf, dtype=np.uint8).reshape(h, w, 3)
+        return np.ascontiguousarray(colour[::-1]), None
+
+    inner._read_main_framebuffer = read_colour
+
+
 def single_sample_framebuffer(renderer, scene) -> None:
     """Turn off the 4x multisampling of a pyrender ``OffscreenRenderer``.
 
@@ -249,7 +317,7 @@ def _rotation_towards(direction: np.ndarray) -> np.ndarray:
     return np.stack([right, np.cross(back, right), back], axis=1)
 
 
-def _floor_mesh(pyrender, bounds: np.ndarray, margin_m: float = 3.0):
+def _floor_mesh(pyrender, bounds: np.ndarray, margin_m: float = 25.0):
     """A grey floor quad at y = 0 under ``bounds`` (2, 3) plus ``margin_m`` on each side."""
     (x0, _, z0), (x1, _, z1) = bounds[0] - margin_m, bounds[1] + margin_m
     positions = np.array([[x0, 0, z0], [x0, 0, z1], [x1, 0, z1], [x1, 0, z0]], np.float32)
