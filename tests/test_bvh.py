@@ -180,6 +180,31 @@ def test_write_motion_built_elsewhere(tmp_path):
     np.testing.assert_allclose(back.positions(), motion.positions(), atol=1e-12)
 
 
+def test_write_deepmimic_clip(tmp_path):
+    """A real clip from another format (no channel layout, joints not in file order)."""
+    motion = load_dataset("deepmimic", clips=["walker/turn_left0"])["walker/turn_left0"]
+    path = tmp_path / "turn.bvh"
+    write_bvh(motion, path)
+    back = read_bvh(path)
+    sk = motion.skeleton
+    # end sites come back as <parent>_end, <parent>_end2, ... in their original order
+    names = {}
+    for j in range(sk.n_joints):
+        if sk.end_site[j]:
+            parent = sk.names[sk.parents[j]]
+            k = sum(1 for n in names.values() if n.startswith(f"{parent}_end"))
+            names[j] = f"{parent}_end" + (str(k + 1) if k else "")
+        else:
+            names[j] = sk.names[j]
+    order = [back.skeleton.index(names[j]) for j in range(sk.n_joints)]
+    assert back.fps == motion.fps
+    np.testing.assert_allclose(back.positions()[:, order], motion.positions(), atol=1e-12)
+    rotating = ~sk.end_site
+    np.testing.assert_allclose(
+        back.rotations[:, order][:, rotating], motion.rotations[:, rotating], atol=1e-12
+    )
+
+
 def test_write_refuses_rotation_outside_channels(tmp_path):
     skeleton = Skeleton(
         names=("root", "elbow"),

@@ -457,9 +457,9 @@ def write_bvh(motion: Motion, path: str | Path, units: str = "m") -> None:
     sk = motion.skeleton
     layout = _channel_layout(motion)
     columns = [_channel_values(motion, j, chans, scale, path) for j, chans in enumerate(layout)]
-    data = np.concatenate(columns, axis=1)
     lines = ["HIERARCHY"]
-    _write_hierarchy(lines, sk, layout, scale, path)
+    file_order = _write_hierarchy(lines, sk, layout, scale, path)
+    data = np.concatenate([columns[j] for j in file_order], axis=1)
     lines += ["MOTION", f"Frames: {motion.n_frames}", f"Frame Time: {1.0 / motion.fps!r}"]
     lines += [" ".join(map(repr, row)) for row in data.tolist()]
     with atomic_path(path) as tmp:
@@ -533,11 +533,17 @@ def _to_euler(R: np.ndarray, order: str, joint: str, path: Path) -> np.ndarray:
     return np.unwrap(np.rad2deg(angles[:, : len(order)]), period=360.0, axis=0)
 
 
-def _write_hierarchy(lines: list[str], sk: Skeleton, layout, scale: float, path: Path) -> None:
+def _write_hierarchy(lines: list[str], sk: Skeleton, layout, scale: float, path: Path):
+    """Append the HIERARCHY lines; return the joints in the order written.
+
+    The file order is depth-first, children in index order; it equals the index
+    order for skeletons read from BVH, not necessarily for others (the frame
+    values must follow the file order).
+    """
+    written: list[int] = []
     children = [[] for _ in range(sk.n_joints)]
     for j in range(1, sk.n_joints):
         children[sk.parents[j]].append(j)
-    # depth-first, children in index order (the order they were read in)
     stack: list[tuple[int, int, bool]] = [(0, 0, False)]
     while stack:
         j, depth, closing = stack.pop()
@@ -553,10 +559,12 @@ def _write_hierarchy(lines: list[str], sk: Skeleton, layout, scale: float, path:
             if not sk.names[j] or any(ch.isspace() for ch in sk.names[j]):
                 raise DataFormatError(f"{path}: joint name {sk.names[j]!r} cannot be used in BVH")
             lines.append(pad + ("ROOT " if j == 0 else "JOINT ") + sk.names[j])
+        written.append(j)
         lines.append(pad + "{")
         lines.append(pad + "\tOFFSET " + " ".join(repr(float(v) * scale) for v in sk.offsets[j]))
         if not sk.end_site[j]:
             lines.append(pad + f"\tCHANNELS {len(layout[j])}" + "".join(" " + c for c in layout[j]))
         stack.append((j, depth, True))
         stack.extend((c, depth + 1, False) for c in reversed(children[j]))
+    return written
 
