@@ -8,8 +8,11 @@ leading principal components give sources and weights with zero delays.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from sklearn.decomposition import NMF
+from sklearn.exceptions import ConvergenceWarning
 
 from synergy_core.demixing.sources import max_harmonic
 
@@ -51,7 +54,9 @@ def nmf_start(
         max_iter=200, tol=1e-3,
         random_state=int(rng.integers(2**31 - 1)),
     )
-    w2 = nmf.fit_transform(power)  # (m, n)
+    with warnings.catch_warnings():  # a rough factorisation is all a start needs
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        w2 = nmf.fit_transform(power)  # (m, n)
     h = nmf.components_  # (n, K)
     spectrum = np.zeros((n_sources, T // 2 + 1), complex)
     spectrum[:, 1 : K + 1] = np.sqrt(h) * np.exp(2j * np.pi * rng.random((n_sources, K)))

@@ -1,0 +1,87 @@
+"""The data sets of ``synergy learn``: gait matrices, held-out cycles, one-shot trials.
+
+deepmimic: one trial per clip, the straight and turning walk cycles and the run
+cycle (the clips hold one cycle each, so there is no heldout_cycle split); the one-shot
+clips humanoid3d_punch and humanoid3d_kick for the non-periodic source.
+walk-take: the labelled cycles of test.bvh averaged per style, every fourth cycle of
+each style held out for the heldout_cycle split.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from synergy_core.demixing.datamatrix import StyleMatrix, holdout_mask
+from synergy_core.demixing.validation import DemixingInputError
+from synergy_core.skeleton import Skeleton
+
+DEEPMIMIC_GAIT = (
+    "walker/0walk_forward",
+    "walker/turn_left0",
+    "walker/turn_left1",
+    "walker/turn_right0",
+    "walker/turn_right1",
+    "humanoid3d_walk",
+    "humanoid3d_run",
+)
+DEEPMIMIC_ONE_SHOT = ("humanoid3d_punch", "humanoid3d_kick")
+WALK_TAKE = "test"
+DATASETS = ("deepmimic", "walk-take")
+
+
+@dataclass(frozen=True)
+class LearningData:
+    """Matrices of one data set.
+
+    Attributes
+    ----------
+    gait : StyleMatrix
+        The fitted gait matrix, one trial per style.
+    heldout_cycles : StyleMatrix or None
+        Single cycles not in ``gait`` (heldout_cycle split).
+    one_shot : StyleMatrix or None
+        One-shot trials on the same DOFs.
+    skeleton : Skeleton
+    provenance : dict
+    """
+
+    gait: StyleMatrix
+    heldout_cycles: StyleMatrix | None
+    one_shot: StyleMatrix | None
+    skeleton: Skeleton
+    provenance: dict
+
+
+def learning_data(dataset: str, T: int = 100) -> LearningData:
+    """Load ``dataset`` ("deepmimic" or "walk-take") and build its matrices."""
+    from synergy_core import gait
+    from synergy_core.datasets import load_dataset
+
+    if dataset not in DATASETS:
+        raise DemixingInputError(f"unknown dataset {dataset!r}; use one of {DATASETS}")
+    motions = load_dataset(dataset)
+    if dataset == "deepmimic":
+        cycles = gait.cycle_set({c: motions[c] for c in DEEPMIMIC_GAIT}, T=T)
+        matrix = StyleMatrix.from_cycle_set(cycles, by="clip")
+        labels = cycles.dof_labels
+        trials = {c: gait.one_shot_trial(motions[c], T, labels) for c in DEEPMIMIC_ONE_SHOT}
+        durations = {c: motions[c].duration for c in DEEPMIMIC_ONE_SHOT}
+        one_shot = StyleMatrix.from_trials(trials, cycles.dof_labels, durations)
+        held = None
+        clips = list(DEEPMIMIC_GAIT) + list(DEEPMIMIC_ONE_SHOT)
+    else:
+        cycles = gait.cycle_set({WALK_TAKE: motions[WALK_TAKE]}, T=T)
+        mask = holdout_mask(cycles)
+        matrix = StyleMatrix.from_cycle_set(cycles, by="style", mask=~mask)
+        held = StyleMatrix.each_cycle(cycles, mask) if mask.any() else None
+        one_shot = None
+        clips = [WALK_TAKE]
+    counts = cycles.table.groupby("style").size().to_dict()
+    provenance = {
+        "dataset": dataset,
+        "clips": clips,
+        "T": T,
+        "cycles_per_style": {str(k): int(v) for k, v in counts.items()},
+        "heldout_cycles": 0 if held is None else len(held.styles),
+    }
+    return LearningData(matrix, held, one_shot, cycles.skeleton, provenance)
