@@ -205,7 +205,7 @@ def test_write_deepmimic_clip(tmp_path):
     )
 
 
-def test_write_refuses_rotation_outside_channels(tmp_path):
+def test_write_refuses_what_bvh_cannot_hold(tmp_path):
     skeleton = Skeleton(
         names=("root", "elbow"),
         parents=np.array([-1, 0]),
@@ -214,6 +214,9 @@ def test_write_refuses_rotation_outside_channels(tmp_path):
     )
     motion = Motion(skeleton, 30.0, np.zeros((3, 3)), rotvec_to_matrix(np.full((3, 2, 3), 0.3)))
     with pytest.raises(DataFormatError, match=r"joint 'root', frame 0: .*'Z'"):
+        write_bvh(motion, tmp_path / "x.bvh")
+    motion.rotations[2, 1, 0, 0] = np.nan
+    with pytest.raises(DataFormatError, match=r"x.bvh: motion rotations are not finite at frame 2"):
         write_bvh(motion, tmp_path / "x.bvh")
     assert not (tmp_path / "x.bvh").exists()
 

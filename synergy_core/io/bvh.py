@@ -447,14 +447,20 @@ def write_bvh(motion: Motion, path: str | Path, units: str = "m") -> None:
     Raises
     ------
     DataFormatError
-        When a rotation cannot be expressed in a joint's rotation channels (fewer
-        than three, or repeated axes), or an end site has children.
+        When the motion holds NaN or infinite values, a rotation cannot be expressed
+        in a joint's rotation channels (fewer than three, or repeated axes), or an end
+        site has children.
     """
     path = Path(path)
     if units not in UNIT_SCALES:
         raise DataFormatError(f"{path}: unknown units {units!r}; use m, cm or mm")
     scale = 1.0 / UNIT_SCALES[units]
     sk = motion.skeleton
+    for what, values in (("rotations", motion.rotations), ("root_positions", motion.root_positions),
+                         ("local_translations", motion.local_translations)):
+        if values is not None and not np.all(np.isfinite(values)):
+            frame = int(np.argwhere(~np.isfinite(values))[0, 0])
+            raise DataFormatError(f"{path}: motion {what} are not finite at frame {frame}")
     layout = _channel_layout(motion)
     columns = [_channel_values(motion, j, chans, scale, path) for j, chans in enumerate(layout)]
     lines = ["HIERARCHY"]

@@ -67,12 +67,12 @@ def _check_not_truncated(path: Path) -> None:
         raise DataFormatError(f"{path}: not a C3D file (no 512-byte header with key 0x50)")
     # processor type 84 Intel, 85 DEC (little-endian integers), 86 MIPS (big-endian)
     big = processor == bytes([86])
-    words = np.frombuffer(header[:20], dtype=">i2" if big else "<i2").astype(int)
+    words = np.frombuffer(header[:20], dtype=">u2" if big else "<u2").astype(int)
     # sign bit of the scale: IEEE little-endian in byte 3, DEC in byte 1, big-endian in byte 0
     sign_byte = {84: 15, 85: 13, 86: 12}.get(processor[0] if processor else 84, 15)
     is_float = header[sign_byte] & 0x80
     n_points, n_analog, first, last, data_block = (int(w) for w in words[[1, 2, 3, 4, 8]])
-    frames = max(last - first + 1, 0) if last >= 0 else 0
+    frames = max(last - first + 1, 0)
     needed = (data_block - 1) * 512 + frames * (4 * n_points + n_analog) * (4 if is_float else 2)
     if size < needed:
         raise DataFormatError(
