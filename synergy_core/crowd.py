@@ -411,15 +411,30 @@ class Crowd:
             w = (1 - eta)[:, None] * w + eta[:, None] * turn
         return w
 
-    def _rhs(self, state: np.ndarray, omega: np.ndarray, drive_state) -> np.ndarray:
+    def _rhs(self, state: np.ndarray, omega: np.ndarray, coupling: np.ndarray) -> np.ndarray:
         if self.oscillator == "hopf":
             d = hopf(state, omega)
         else:
             d = van_der_pol(state, self.vdp["zeta"], self.vdp["a"], omega)
+        return d + coupling
+
+    def coupling_term(self) -> np.ndarray:
+        """Coupling input of every avatar's first oscillator now, shape (N, 2).
+
+        ``k sum_j A_ij (x_j - x_i) + alpha b_i (x_0 - x_i)`` for the coupled avatars, 0
+        for the others. It is evaluated once per step and held over the RK4 stages
+        (a zero-order-hold input, as an avatar's generator receives it each frame);
+        with ``|k| lambda_max(L) dt`` well below 1 this differs from coupling inside
+        the stages by O(dt) per step.
+        """
+        out = np.zeros_like(self.state)
         if self.coupling is not None:
-            lead = state[self.leader] if self.leader is not None else drive_state
-            d[self.members] += self.coupling.force(state[self.members], lead, self.t)
-        return d
+            if self.leader is not None:
+                lead = self.state[self.leader]
+            else:
+                lead = None if self.drive is None else self.drive.state(self.t)
+            out[self.members] = self.coupling.force(self.state[self.members], lead, self.t)
+        return out
 
     def phases(self) -> np.ndarray:
         """First-oscillator phases (N,), radians, increasing along the cycle."""
@@ -430,19 +445,17 @@ class Crowd:
     def step(self) -> None:
         """Advance every avatar by ``dt``: styles, oscillators, headings, positions."""
         pairs = neighbour_pairs(self.positions, self.navigator.params.predict_range_m)
+        if len(pairs.dist):
+            self.min_distance_m = min(self.min_distance_m, float(pairs.dist.min()))
         self.weights = self._style_weights()
         self.omega = self._frequency()
-        drive_state = None if self.drive is None else self.drive.state(self.t)
-        self.state = rk4_step(self._rhs, self.state, self.dt, self.omega, drive_state)
+        self.state = rk4_step(self._rhs, self.state, self.dt, self.omega, self.coupling_term())
         style_omega = 2 * np.pi * (self.weights @ (1.0 / self.period_s))
         self.navigator.step(self.positions, self.velocities, self.dt, 2 * np.pi / self.omega, pairs)
         speed = (self.weights @ self.speed_m_s) * self.omega / style_omega
         self.velocities = self.navigator.velocities(self.positions, speed, pairs)
         self.positions = self.positions + self.dt * self.velocities
         self.t += self.dt
-        if self.n > 1:
-            d, _ = cKDTree(self.positions).query(self.positions, k=2)
-            self.min_distance_m = min(self.min_distance_m, float(d[:, 1].min()))
         if len(self.navigator.columns):
             gap = self.navigator.columns.surface_distance(self.positions)
             self.min_column_gap_m = min(self.min_column_gap_m, float(gap.min()))

@@ -184,13 +184,16 @@ def repeller(
         ``s = s_phi + half_width``, zero for ``|phi_ij - phi_i| >= pi/2`` or ``d > cutoff_m``.
     """
     delta = wrap_angle(phi_obstacle - phi)
-    width = params.sigma_phi + np.asarray(half_width)
-    h = (
-        np.sin(-delta)
-        * np.exp(-(delta**2) / (2.0 * width**2))
-        * np.exp(-(distance**2) / (2.0 * params.sigma_d**2))
+    keep = (np.abs(delta) < np.pi / 2) & (distance <= cutoff_m)
+    dk = delta[keep]
+    width = params.sigma_phi + np.broadcast_to(half_width, delta.shape)[keep]
+    h = np.zeros(delta.shape)
+    h[keep] = (
+        np.sin(-dk)
+        * np.exp(-(dk**2) / (2.0 * width**2))
+        * np.exp(-(distance[keep] ** 2) / (2.0 * params.sigma_d**2))
     )
-    return np.where((np.abs(delta) < np.pi / 2) & (distance <= cutoff_m), h, 0.0)
+    return h
 
 
 def angular_half_width(radius: np.ndarray | float, distance: np.ndarray) -> np.ndarray:
@@ -198,8 +201,34 @@ def angular_half_width(radius: np.ndarray | float, distance: np.ndarray) -> np.n
     return np.arcsin(np.clip(radius / np.maximum(distance, 1e-9), 0.0, 1.0))
 
 
-def neighbour_pairs(positions: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
-    """Ordered pairs (i, j), i != j, of avatars closer than ``radius`` (cKDTree).
+@dataclass(frozen=True)
+class Pairs:
+    """Ordered pairs (i, j), i != j, of neighbouring avatars with their geometry.
+
+    Attributes
+    ----------
+    i, j : ndarray of int, shape (P,)
+        Both orders of every unordered pair: the second half of the arrays is the
+        first half with i and j swapped (kept by :meth:`within`).
+    d : ndarray, shape (P, 2)
+        ``p_j - p_i``, metres.
+    dist : ndarray, shape (P,)
+        ``|d|``, metres.
+    """
+
+    i: np.ndarray
+    j: np.ndarray
+    d: np.ndarray
+    dist: np.ndarray
+
+    def within(self, radius: float) -> Pairs:
+        """The pairs closer than ``radius`` metres."""
+        k = self.dist <= radius
+        return Pairs(self.i[k], self.j[k], self.d[k], self.dist[k])
+
+
+def neighbour_pairs(positions: np.ndarray, radius: float) -> Pairs:
+    """All ordered pairs of avatars closer than ``radius`` metres (cKDTree), with geometry.
 
     Parameters
     ----------
@@ -209,37 +238,31 @@ def neighbour_pairs(positions: np.ndarray, radius: float) -> tuple[np.ndarray, n
 
     Returns
     -------
-    i, j : ndarray of int, shape (P,)
-        Both orders of every unordered pair.
+    Pairs
     """
     pairs = cKDTree(positions).query_pairs(radius, output_type="ndarray")
-    return np.concatenate([pairs[:, 0], pairs[:, 1]]), np.concatenate([pairs[:, 1], pairs[:, 0]])
-
-
-def avoid_avatars(
-    phi: np.ndarray, positions: np.ndarray, i: np.ndarray, j: np.ndarray, params: NavigationParams
-) -> np.ndarray:
-    """sum_j h_avoid(i, j) over neighbour avatars, eq. 5.9 (with ``pass_bias``); shape (N,)."""
+    i = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    j = np.concatenate([pairs[:, 1], pairs[:, 0]])
     d = positions[j] - positions[i]
-    dist = np.linalg.norm(d, axis=-1)
+    return Pairs(i, j, d, np.sqrt(np.einsum("pa,pa->p", d, d)))
+
+
+def avoid_avatars(phi: np.ndarray, pairs: Pairs, params: NavigationParams) -> np.ndarray:
+    """sum_j h_avoid(i, j) over neighbour avatars, eq. 5.9 (with ``pass_bias``); shape (N,)."""
+    near = pairs.within(params.avoid_range_m)
     h = repeller(
-        phi[i],
-        bearing(d) + params.pass_bias,
-        dist,
+        phi[near.i],
+        bearing(near.d) + params.pass_bias,
+        near.dist,
         params,
         params.avoid_range_m,
-        angular_half_width(2 * params.body_radius_m, dist),
+        angular_half_width(2 * params.body_radius_m, near.dist),
     )
-    return np.bincount(i, weights=h, minlength=len(phi))
+    return np.bincount(near.i, weights=h, minlength=len(phi))
 
 
 def predict_collisions(
-    phi: np.ndarray,
-    positions: np.ndarray,
-    velocities: np.ndarray,
-    i: np.ndarray,
-    j: np.ndarray,
-    params: NavigationParams,
+    phi: np.ndarray, velocities: np.ndarray, pairs: Pairs, params: NavigationParams
 ) -> np.ndarray:
     """sum_j h_pcoll(i, j), the predictive avoidance term of eq. 5.11; shape (N,).
 
@@ -249,16 +272,25 @@ def predict_collisions(
     The repeller sits at j's predicted position ``p_j + v_j tau`` (its bearing from
     i, plus ``pass_bias``), weighted by the miss distance; zero for pairs not approaching.
     """
-    d = positions[j] - positions[i]
-    v = velocities[j] - velocities[i]
+    half = len(pairs.i) // 2  # (i, j) and (j, i) share tau and the miss distance
+    a, b, d = pairs.i[:half], pairs.j[:half], pairs.d[:half]
+    v = velocities[b] - velocities[a]
     vd = np.einsum("pa,pa->p", v, d)
     vv = np.einsum("pa,pa->p", v, v)
-    approaching = (vd < 0) & (vv > 1e-12)
-    tau = np.where(approaching, -vd / np.where(vv > 1e-12, vv, 1.0), 0.0)
-    miss = np.linalg.norm(d + v * tau[:, None], axis=-1)
-    ahead = d + velocities[j] * tau[:, None]
-    h = repeller(phi[i], bearing(ahead) + params.pass_bias, miss, params, params.predict_range_m)
-    return np.bincount(i, weights=np.where(approaching, h, 0.0), minlength=len(phi))
+    k = np.flatnonzero((vd < 0) & (vv > 1e-12))
+    a, b, d, v = a[k], b[k], d[k], v[k]
+    tau = (-vd[k] / vv[k])[:, None]
+    miss = np.linalg.norm(d + v * tau, axis=-1)
+    i = np.concatenate([a, b])
+    ahead = np.concatenate([d + velocities[b] * tau, velocities[a] * tau - d])
+    h = repeller(
+        phi[i],
+        bearing(ahead) + params.pass_bias,
+        np.concatenate([miss, miss]),
+        params,
+        params.predict_range_m,
+    )
+    return np.bincount(i, weights=h, minlength=len(phi))
 
 
 def lane_clearance(phi: np.ndarray, d: np.ndarray, lane_half_width) -> np.ndarray:
@@ -458,42 +490,38 @@ class Navigator:
         return np.where(np.isnan(dist), False, dist < self.goal_radius_m)
 
     def heading_rate(
-        self, positions: np.ndarray, velocities: np.ndarray, pairs: tuple[np.ndarray, np.ndarray]
+        self, positions: np.ndarray, velocities: np.ndarray, pairs: Pairs
     ) -> np.ndarray:
         """Right-hand side dphi/dt of eq. 5.7 at the navigation headings; (N,) rad/s.
 
-        ``pairs`` are the neighbour pairs (i, j) from :func:`neighbour_pairs`. The goal
+        ``pairs`` are the neighbour pairs from :func:`neighbour_pairs`. The goal
         term is weighted by the avatar's last lane speed factor (:meth:`speed_scale`):
         an avatar stopped by another in its lane lets the repellers turn it aside
         instead of being held face to face by its goal (a standing deadlock).
         """
         p = self.params
         phi = self.nav_heading
-        i, j = pairs
         return (
             p.gain_goal * self.speed * goal_term(phi, positions, self.goals)
-            + p.gain_avoid
-            * (avoid_avatars(phi, positions, i, j, p) + self.columns.avoid(phi, positions, p))
-            + p.gain_predict * predict_collisions(phi, positions, velocities, i, j, p)
+            + p.gain_avoid * (avoid_avatars(phi, pairs, p) + self.columns.avoid(phi, positions, p))
+            + p.gain_predict * predict_collisions(phi, velocities, pairs, p)
         )
 
-    def speed_scale(
-        self, positions: np.ndarray, pairs: tuple[np.ndarray, np.ndarray]
-    ) -> np.ndarray:
+    def speed_scale(self, positions: np.ndarray, pairs: Pairs) -> np.ndarray:
         """Walking-speed factor in [0, 1] from the clearance ahead (:func:`speed_factor`)
         along the walked headings, slowed near the goal and 0 once it is reached; (N,)."""
         p = self.params
-        i, j = pairs
+        near = pairs.within(p.slow_distance_m)
         clear = np.full(len(self.heading), np.inf)
-        ahead = lane_clearance(self.heading[i], positions[j] - positions[i], 2 * p.body_radius_m)
-        np.minimum.at(clear, i, ahead)
+        ahead = lane_clearance(self.heading[near.i], near.d, 2 * p.body_radius_m)
+        np.minimum.at(clear, near.i, ahead)
         self.speed = speed_factor(clear, p)
         to_goal = np.linalg.norm(self.goals - positions, axis=-1)
         arrive = np.clip(np.nan_to_num(to_goal, nan=np.inf) / p.slow_distance_m, 0.0, 1.0)
         return np.where(self.reached(positions), 0.0, self.speed * arrive)
 
     def velocities(
-        self, positions: np.ndarray, speed: np.ndarray | float, pairs: tuple[np.ndarray, np.ndarray]
+        self, positions: np.ndarray, speed: np.ndarray | float, pairs: Pairs
     ) -> np.ndarray:
         """Floor velocities (N, 2), m/s: ``speed`` (m/s) along the walked headings,
         scaled by :meth:`speed_scale` and sliding along close columns."""
@@ -506,7 +534,7 @@ class Navigator:
         velocities: np.ndarray,
         dt: float,
         step_period_s: np.ndarray | float,
-        pairs: tuple[np.ndarray, np.ndarray] | None = None,
+        pairs: Pairs | None = None,
     ) -> np.ndarray:
         """Advance the headings by one step of ``dt`` seconds (forward Euler).
 
@@ -518,7 +546,7 @@ class Navigator:
             Seconds.
         step_period_s : ndarray, shape (N,) or float
             Time constant of the heading low-pass filter (one step cycle), seconds.
-        pairs : (i, j), optional
+        pairs : Pairs, optional
             Neighbour pairs within ``predict_range_m``; searched here when omitted.
 
         Returns

@@ -52,22 +52,26 @@ def test_repeller_pushes_away_and_is_cut_off():
 def test_neighbour_pairs_match_brute_force():
     rng = np.random.default_rng(1)
     pts = rng.uniform(-20, 20, size=(300, 2))
-    i, j = neighbour_pairs(pts, 8.0)
+    pairs = neighbour_pairs(pts, 8.0)
     d = squareform(pdist(pts))
     np.fill_diagonal(d, np.inf)
     expected = set(zip(*np.nonzero(d <= 8.0), strict=True))
-    assert set(zip(i.tolist(), j.tolist(), strict=True)) == expected
+    assert set(zip(pairs.i.tolist(), pairs.j.tolist(), strict=True)) == expected
+    assert np.allclose(pairs.dist, d[pairs.i, pairs.j])
+    assert np.allclose(pairs.d, pts[pairs.j] - pts[pairs.i])
+    near = pairs.within(4.0)
+    assert len(near.i) == np.count_nonzero(d <= 4.0) and np.all(near.dist <= 4.0)
 
 
 def test_predictive_term_only_for_approaching_pairs():
     pos = np.array([[0.0, 0.0], [6.0, -0.5]])
     phi = np.array([0.0, np.pi])
     approach = heading_vector(phi)  # walking towards each other
-    i, j = neighbour_pairs(pos, 8.0)
-    h = predict_collisions(phi, pos, approach, i, j, P)
+    pairs = neighbour_pairs(pos, 8.0)
+    h = predict_collisions(phi, approach, pairs, P)
     assert h[0] < 0  # the other comes up on the left: turn right, early (6 m away)
     recede = -approach
-    assert np.all(predict_collisions(phi, pos, recede, i, j, P) == 0)
+    assert np.all(predict_collisions(phi, recede, pairs, P) == 0)
 
 
 def test_turn_morph_is_proportional_and_saturates():
