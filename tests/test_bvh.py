@@ -16,7 +16,7 @@ from synergy_core.datasets import load_dataset
 from synergy_core.errors import DataFormatError
 from synergy_core.io.bvh import read_bvh, write_bvh
 from synergy_core.motion import Motion
-from synergy_core.rotations import rotvec_to_matrix
+from synergy_core.rotations import euler_to_matrix, rotvec_to_matrix
 from synergy_core.skeleton import Skeleton
 
 TAKES = ("test", "test2", "test3")
@@ -150,6 +150,33 @@ def test_write_read_round_trip(takes, clip, tmp_path):
         np.testing.assert_allclose(back.root_positions, motion.root_positions, rtol=0, atol=1e-12)
         np.testing.assert_allclose(back.positions(), motion.positions(), rtol=0, atol=1e-12)
     assert len(list(tmp_path.iterdir())) == 2  # no temporary files left behind
+    # Euler tracks are written continuous (animation packages interpolate them)
+    raw = _raw_frames((tmp_path / f"{clip}_m.bvh").read_text())
+    is_rot = [c.endswith("rotation") for chans in back.skeleton.channels for c in chans]
+    assert np.abs(np.diff(raw[:, is_rot], axis=0)).max() < 180.0
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    order=st.sampled_from(["XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"]),
+    seed=st.integers(0, 2**32 - 1),
+    gimbal=st.booleans(),
+)
+def test_write_read_any_order_property(order, seed, gimbal):
+    """Every Tait-Bryan order, random rotations, also exactly at gimbal lock."""
+    rng = np.random.default_rng(seed)
+    angles = rng.uniform(-180, 180, size=(5, 2, 3))
+    if gimbal:
+        angles[:, :, 1] = rng.choice([-90.0, 90.0], size=(5, 2))
+    chans = tuple(f"{a}rotation" for a in order)
+    skeleton = Skeleton(names=("r", "j"), parents=np.array([-1, 0]), offsets=np.eye(3)[:2],
+                        channels=(chans, chans))
+    R = euler_to_matrix(np.deg2rad(angles), order)
+    motion = Motion(skeleton, 30.0, np.zeros((5, 3)), R)
+    with tempfile.TemporaryDirectory() as d:
+        write_bvh(motion, Path(d) / "p.bvh")
+        back = read_bvh(Path(d) / "p.bvh")
+    np.testing.assert_allclose(back.rotations, R, atol=1e-12)
 
 
 def test_write_motion_built_elsewhere(tmp_path):
