@@ -1,10 +1,15 @@
 """Online generator on a model learned from real DeepMimic gait."""
 
+import json
+
 import numpy as np
+import pandas as pd
 import pytest
 from synth_support import gait_matrix, gait_model, one_shot_model, pca_model
 
+from synergy_core.cli import main
 from synergy_core.errors import SynergyError
+from synergy_core.io.bvh import read_bvh
 from synergy_core.kinematics import forward_kinematics
 from synergy_core.mapping import SynergyMapping
 from synergy_core.reconstruction import (
@@ -235,3 +240,25 @@ def test_bad_arguments(model, mapping):
         OnlineGenerator(model, 3, ["straight", "run"], DT, mapping=mapping)
     with pytest.raises(SynergyError, match="eta"):
         OnlineGenerator(model, 1, "straight", DT, mapping=mapping).set_morph("straight", "run", 1.5)
+
+
+def test_synthesize_command_writes_bvh_csv_report_and_table(model, tmp_path):
+    folder = tmp_path / "model"
+    model.save(folder / "anechoic")
+    pca_model(6).save(folder / "pca")
+    out = tmp_path / "seq.bvh"
+    table = tmp_path / "table.csv"
+    argv = ["synthesize", str(folder), "--seconds", "3", "--out", str(out)]
+    assert main([*argv, "--reconstruction", str(table), "--fps", "60"]) == 0
+    motion = read_bvh(out)
+    assert motion.n_frames == 180 and motion.fps == pytest.approx(60.0)
+    angles = pd.read_csv(out.with_suffix(".csv"))
+    assert len(angles) == 180 and list(angles.columns[1:]) == model.dof_labels
+    report = json.loads(out.with_suffix(".json").read_text())
+    assert report["continuity"]["continuous"] is True
+    assert report["schedule"]["styles"][2] == "turn-left"
+    rows = pd.read_csv(table)
+    assert list(rows.columns[:2]) == ["model", "unexplained_variance_pct"]
+    assert "online PCA-driven oscillators" in set(rows["model"])
+    # a folder with no model of the asked method is a clear error
+    assert main([*argv, "--method", "ica"]) == 2

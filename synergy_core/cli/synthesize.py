@@ -26,6 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "synthesize", help="synthesise walking online from a learned model; write BVH + CSV"
     )
     p.add_argument("model", metavar="MODEL", help="SynergyModel file or folder (synergy learn)")
+    p.add_argument("--method", default="anechoic", help="model to take from a folder")
     p.add_argument(
         "--sequence",
         choices=("morph", "walk"),
@@ -50,16 +51,69 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="TABLE.csv",
         help="also write the reconstruction table of straight walking",
     )
-    p.add_argument("--pca-model", metavar="MODEL", help="PCA model for the table")
+    p.add_argument(
+        "--pca-model",
+        metavar="MODEL",
+        help="PCA model for the table (default: the pca model in the MODEL folder)",
+    )
     p.add_argument("--dataset", default="deepmimic", help="dataset of the original cycles")
     p.set_defaults(func=_run)
 
 
-def load_model(path):
-    """A SynergyModel from a file or a folder written by ``synergy learn``."""
+#: DeepMimic gait clips of the quick model that benchmarks use when given no model.
+QUICK_CLIPS = ("walker/0walk_forward", "walker/turn_left0", "walker/turn_right0", "humanoid3d_run")
+
+
+def model_files(folder: Path) -> dict[str, list[Path]]:
+    """SynergyModel headers (``*.json``) in a folder, by method."""
+    out: dict[str, list[Path]] = {}
+    for meta in sorted(folder.glob("*.json")):
+        try:
+            header = json.loads(meta.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            continue
+        if isinstance(header, dict) and header.get("format") == "synergy-lab model":
+            out.setdefault(str(header.get("method")), []).append(meta)
+    return out
+
+
+def load_model(path, method: str = "anechoic"):
+    """A SynergyModel from a file (stem, .npz or .json) or a folder of ``synergy learn``.
+
+    In a folder the one model of ``method`` is taken. ``path=None`` learns a quick
+    3-source anechoic model of the DeepMimic gait cycles (for benchmarks).
+    """
     from synergy_core.model import SynergyModel
 
+    if path is None:
+        return quick_model()
+    path = Path(path)
+    if path.is_dir():
+        found = model_files(path).get(method, [])
+        if len(found) != 1:
+            raise SynergyError(
+                f"{path}: expected one {method} model file (*.json), found "
+                f"{len(found)}: {', '.join(p.name for p in found) or 'none'}; name the file"
+            )
+        path = found[0]
     return SynergyModel.load(path)
+
+
+def quick_model():
+    """3 periodic anechoic sources from the DeepMimic walking, turning and running cycles."""
+    from synergy_core import gait
+    from synergy_core.datasets import load_dataset
+    from synergy_core.demixing import AnechoicDemixing
+    from synergy_core.demixing.datamatrix import StyleMatrix
+    from synergy_core.demixing.evaluation import fit_matrix
+    from synergy_core.model import SynergyModel
+
+    clips = load_dataset("deepmimic")
+    cycles = gait.cycle_set({c: clips[c] for c in QUICK_CLIPS})
+    matrix = StyleMatrix.from_cycle_set(cycles)
+    est = fit_matrix(AnechoicDemixing(n_sources=3, n_restarts=1, random_state=0), matrix)
+    provenance = {"dataset": "deepmimic", "clips": list(QUICK_CLIPS), "purpose": "benchmark"}
+    return SynergyModel.from_estimator(est, matrix, cycles.skeleton, "anechoic", provenance)
 
 
 def _styles(args) -> dict[str, str]:
@@ -79,7 +133,7 @@ def _run(args) -> int:
 
     if not args.fps > 0 or not args.seconds > 0:
         raise SynergyError("--fps and --seconds must be positive")
-    model = load_model(args.model)
+    model = load_model(args.model, args.method)
     styles = _styles(args)
     for name in styles.values():
         if name not in model.styles:
@@ -153,7 +207,12 @@ def _reconstruction(args, model, style: str):
     from synergy_core.datasets import load_dataset
     from synergy_core.reconstruction import reconstruction_table
 
-    pca = load_model(args.pca_model) if args.pca_model else None
+    if args.pca_model:
+        pca = load_model(args.pca_model, "pca")
+    elif Path(args.model).is_dir() and model_files(Path(args.model)).get("pca"):
+        pca = load_model(args.model, "pca")
+    else:
+        pca = None
     clips = model.provenance.get("clips")
     motions = load_dataset(args.dataset)
     if clips:
