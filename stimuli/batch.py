@@ -47,17 +47,29 @@ def _played(clip: Figures, speed: float, fps: float, n_frames: int) -> Figures:
     return fast.resampled(fps).repeated(n_frames)
 
 
-def _model_clip(model, style: str) -> Figures:
-    """One gait cycle of the offline reconstruction of ``style`` (walking on the spot)."""
+def _reconstruction(model, style: str, speed: float, fps: float, n_frames: int) -> Figures:
+    """Offline reconstruction (4.1) of ``style``, looped, walking by foot planting.
+
+    The style's cycle ``x_i(t) = m_i + sum_j w_ij s_j(t - tau_ij)`` is sampled
+    circularly at ``fps`` with the gait period divided by ``speed``; the root is
+    propagated without foot skating (:class:`synergy_core.propagation.FootPlanter`,
+    thesis 5.1.2), as the online generator does.
+    """
     from synergy_core.gait import angles_to_motion
+    from synergy_core.propagation import FootPlanter
 
     dof = model.reconstruct(style)  # (T, D), radians
-    closed = np.concatenate([dof, dof[:1]])  # the cycle's end is its start
-    period = float(model.period_s[model.style_index(style)])
-    motion = angles_to_motion(
-        closed, model.skeleton, model.T / period, labels=list(model.dof_labels)
-    )
-    return Figures.from_motions([motion])
+    T = dof.shape[0]
+    period = float(model.period_s[model.style_index(style)]) / speed
+    x = (np.arange(n_frames) / fps / period * T) % T  # fractional sample of the cycle
+    i0 = np.floor(x).astype(int)
+    frac = (x - i0)[:, None]
+    dof_t = (1.0 - frac) * dof[i0] + frac * dof[(i0 + 1) % T]
+    sk = model.skeleton
+    local = angles_to_motion(dof_t, sk, fps, labels=list(model.dof_labels)).positions()
+    planter = FootPlanter(sk, 1)
+    world = np.stack([planter.step(local[f][None])[0] for f in range(n_frames)])
+    return Figures(world[:, None], sk.parents, sk.names, fps)
 
 
 def _online(model, style: str, speed: float, fps: float, n_frames: int, n: int) -> Figures:
@@ -79,6 +91,20 @@ def _online(model, style: str, speed: float, fps: float, n_frames: int, n: int) 
     return Figures(np.stack(frames), sk.parents, sk.names, fps)
 
 
+def _crowd_run(spec: str, duration_s: float) -> Figures:
+    """A crowd run file, or a scenario (TOML or shipped name) simulated for ``duration_s``."""
+    if spec.endswith(".npz"):
+        return Figures.from_run(spec)
+    from synergy_core import scenario as sc
+
+    scen = sc.load(spec)
+    crowd, record, _ = sc.run(scen, duration_s=duration_s)
+    if crowd.body is None:
+        raise BatchError(f"scenario {spec!r} has no body to render")
+    sk = crowd.body.skeleton
+    return Figures(np.asarray(record.positions), sk.parents, sk.names, scen.record_fps)
+
+
 def cell_figures(design: Design, cell: Cell) -> Figures:
     """Joint trajectories of one cell, at the design's frame rate and duration."""
     r = design.render
@@ -87,14 +113,14 @@ def cell_figures(design: Design, cell: Cell) -> Figures:
     if cell.source == "original":
         return _played(load_figures(design.styles[cell.style]), cell.speed, fps, n_frames)
     if cell.source == "run":
-        run = Figures.from_run(design.scenarios[cell.scenario]).resampled(fps)
+        run = _crowd_run(design.scenarios[cell.scenario], r["duration_s"]).resampled(fps)
         return Figures(run.positions[:n_frames], run.parents, run.names, fps)
     from synergy_core.model import SynergyModel
 
     model = SynergyModel.load(design.models[cell.source])
     if cell.source == "online":
         return _online(model, cell.style, cell.speed, fps, n_frames, r["n_avatars"])
-    return _played(_model_clip(model, cell.style), cell.speed, fps, n_frames)
+    return _reconstruction(model, cell.style, cell.speed, fps, n_frames)
 
 
 def render_cell(design: Design, cell: Cell, out_dir: str | Path) -> dict:

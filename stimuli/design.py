@@ -29,8 +29,9 @@ Example (``stimuli/designs/naturalness.toml``)::
     [models]                    # SynergyModel files of the model sources
     offline = "models/anechoic.npz"
 
-    [scenarios]                 # scenario -> crowd run file of ``synergy simulate``
-    sync = "runs/sync.npz"
+    [scenarios]                 # scenario -> crowd run file of ``synergy simulate``,
+    sync = "runs/sync.npz"      # a scenario TOML, or the name of a shipped scenario
+    fulfils = "thesis-1-all-to-all-fulfils"
 
 Cells are the crossing of every factor and every repetition. A ``run`` source renders
 the run file of its scenario (style and speed then have one level, as listed first),
@@ -254,7 +255,17 @@ def load_design(path: str | Path) -> Design:
         _fail(path, "factors.scenario", "source 'run' and scenarios other than 'none' go together")
     base = path.parent
     models = {k: str((base / v).resolve()) for k, v in tables["models"].items()}
-    scenarios = {k: str((base / v).resolve()) for k, v in tables["scenarios"].items()}
+    scenarios = {}
+    for k, v in tables["scenarios"].items():
+        if v.endswith((".npz", ".toml")):
+            scenarios[k] = str((base / v).resolve())
+        else:
+            from synergy_core.scenario import available
+
+            if v not in available():
+                _fail(path, f"scenarios.{k}", f"{v!r} is no run file (.npz), scenario file "
+                      f"(.toml) or shipped scenario ({', '.join(available())})")  # fmt: skip
+            scenarios[k] = v
     design = Design(path, name, seed, reps, render, factors, tables["styles"], models, scenarios)
     if not design.cells():
         _fail(path, "factors", "the factors cross into no cell")

@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -194,3 +195,57 @@ def test_design_errors_name_the_key(tmp_path, old, new, message):
 def test_example_design_loads():
     design = load_design(Path(batch.__file__).parent / "designs" / "example.toml")
     assert len(design.cells()) == 2 * 2 * 2 * 5 * 2
+
+
+MODEL_DESIGN = """
+[render]
+width = 96
+height = 64
+fps = 20
+duration_s = 1.0
+camera = "follow"
+shadows = false
+
+[factors]
+source = ["offline", "online", "pca", "run"]
+style = ["straight"]
+speed = [1.2]
+scenario = ["none", "fulfils"]
+display = ["pointlight"]
+
+[models]
+offline = "anechoic.npz"
+online = "anechoic.npz"
+pca = "pca.npz"
+
+[scenarios]
+fulfils = "thesis-1-all-to-all-fulfils"
+"""
+
+
+def test_model_sources_and_a_coupling_scenario_walk(tmp_path):
+    """Offline, online and PCA models learned from the real gait, and a crowd scenario:
+    every cell is a walker (or crowd) that moves forward with 13 dots per avatar."""
+    from synth_support import gait_model, pca_model
+
+    gait_model().save(tmp_path / "anechoic.npz")
+    pca_model(6).save(tmp_path / "pca.npz")
+    design = load_design(_design(tmp_path, text=MODEL_DESIGN))
+    cells = design.cells()
+    assert [(c.source, c.scenario) for c in cells] == [
+        ("offline", "none"), ("online", "none"), ("pca", "none"), ("run", "fulfils"),
+    ]  # fmt: skip
+    for cell in cells:
+        fig = batch.cell_figures(design, cell)
+        assert fig.positions.shape[:2] == (20, 3 if cell.source == "run" else 1)
+        d = fig.positions[-1, :, 0] - fig.positions[0, :, 0]  # root displacement (N, 3)
+        assert (np.hypot(d[:, 0], d[:, 2]) > 0.5).all(), cell.source  # > 0.5 m in 1 s
+        feet = fig.positions[..., 1].min(axis=2)
+        assert abs(feet).max() < 0.1, f"{cell.source}: the lowest joint leaves the floor"
+    manifest = pd.read_csv(batch.run_batch(design, tmp_path / "out", progress=False))
+    assert list(manifest["source"]) == ["offline", "online", "pca", "run"]
+    for row in manifest.to_dict("records"):
+        frames, _ = read_video(tmp_path / "out" / row["path"])
+        lit = (frames[0, ..., 0] > 128).sum()
+        n = 3 if row["source"] == "run" else 1
+        assert 13 * n * 4 <= lit <= 13 * n * 60, (row["source"], lit)
