@@ -111,7 +111,7 @@ def read_bvh(path: str | Path, units: str = "auto") -> Motion:
     if match is None:
         n_lines = raw.count(b"\n") + 1
         raise DataFormatError(f"{path}: truncated: no MOTION section (file ends at line {n_lines})")
-    header = _decode(path, raw[: match.start()], first_line=1)
+    header = _decode(path, raw[: match.start()])
     motion_line = header.count("\n") + 1
     joints = _parse_hierarchy(path, header)
     frames, frame_time, data_line, body = _parse_motion_header(
@@ -122,12 +122,12 @@ def read_bvh(path: str | Path, units: str = "auto") -> Motion:
     return _build_motion(path, joints, values, frame_time, units)
 
 
-def _decode(path: Path, data: bytes, first_line: int, encoding: str = "utf-8") -> str:
+def _decode(path: Path, header: bytes) -> str:
     try:
-        return data.decode(encoding)
+        return header.decode("utf-8")
     except UnicodeDecodeError as err:
-        line = first_line + data.count(b"\n", 0, err.start)
-        raise DataFormatError(f"{path}, line {line}: not {encoding} text ({err.reason})") from None
+        line = 1 + header.count(b"\n", 0, err.start)
+        raise DataFormatError(f"{path}, line {line}: not utf-8 text ({err.reason})") from None
 
 
 def _tokens(text: str) -> list[tuple[str, int]]:
@@ -274,9 +274,9 @@ def _parse_motion_header(path: Path, rest: bytes, motion_line: int):
 def _parse_frames(path: Path, body: bytes, frames: int, n_channels: int, first_line: int):
     """The frame lines as an array (frames, n_channels), checked line by line."""
     buf = np.frombuffer(body, dtype=np.uint8)
-    # Values per line, vectorised: a value starts where a separator byte (any control
-    # byte or space; other control bytes then fail to parse below) is followed by
-    # another byte; the value starts before each newline split them into lines.
+    # Values per line, vectorised: a value starts where a separator byte (space or any
+    # control byte; stray control bytes then fail to parse below) is followed by
+    # another byte; the newline positions split the value starts into lines.
     space = buf <= 32
     starts = np.flatnonzero(space[:-1] & ~space[1:]) + 1
     if buf.size and not space[0]:
@@ -292,16 +292,13 @@ def _parse_frames(path: Path, body: bytes, frames: int, n_channels: int, first_l
             )
         return np.zeros((frames, 0))
     wrong = np.flatnonzero(per_line[frame_lines] != n_channels)
-    if wrong.size:
+    if wrong.size and wrong[0] < frames:  # (extra lines are reported as such below)
         k = int(wrong[0])
-        if k >= frames:
-            wrong = wrong[:0]
-        else:
-            line = first_line + int(frame_lines[k])
-            raise DataFormatError(
-                f"{path}, line {line} (frame {k}): expected {n_channels} values, "
-                f"found {per_line[frame_lines[k]]}"
-            )
+        line = first_line + int(frame_lines[k])
+        raise DataFormatError(
+            f"{path}, line {line} (frame {k}): expected {n_channels} values, "
+            f"found {per_line[frame_lines[k]]}"
+        )
     if frame_lines.size != frames:
         last = first_line + (int(frame_lines[-1]) if frame_lines.size else -1)
         state = "truncated" if frame_lines.size < frames else "too many frame lines"
@@ -326,20 +323,26 @@ def _parse_frames(path: Path, body: bytes, frames: int, n_channels: int, first_l
 
 
 def _raise_first_bad_value(path: Path, body: bytes, frame_lines: np.ndarray, first_line: int):
-    """Slow path, only on error: find the line and token that does not parse."""
+    """Slow path, only on error: find the line and the value that do not parse."""
     lines = body.split(b"\n")
     for frame, k in enumerate(frame_lines):
-        for tok in lines[k].split():
-            try:
-                ok = np.fromstring(tok.decode("ascii"), dtype=float, sep=" ").size == 1
-            except (UnicodeDecodeError, ValueError):
-                ok = False
-            if not ok:
-                shown = tok.decode("ascii", "replace")[:40]
-                raise DataFormatError(
-                    f"{path}, line {first_line + int(k)} (frame {frame}): not a number: {shown!r}"
-                )
+        if _parses(lines[k]):
+            continue
+        bad = next((tok for tok in lines[k].split() if not _parses(tok)), lines[k].strip())
+        shown = bad.decode("ascii", "replace")[:40]
+        raise DataFormatError(
+            f"{path}, line {first_line + int(k)} (frame {frame}): not a number: {shown!r}"
+        )
     raise DataFormatError(f"{path}, line {first_line}: frame data could not be read as numbers")
+
+
+def _parses(text: bytes) -> bool:
+    """Whether the fast path's reader reads ``text`` as numbers."""
+    try:
+        np.loadtxt(io.BytesIO(text), dtype=float, comments=None)
+    except ValueError:
+        return False
+    return True
 
 
 def _rig_length(offsets: np.ndarray, parents: np.ndarray) -> float:
