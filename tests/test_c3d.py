@@ -89,6 +89,8 @@ def test_bad_c3d_files(tmp_path, known):
     xyz[:, 1] = np.nan
     cases["nan-only marker"] = (_ezc3d_file(tmp_path / "nan.c3d", xyz, ["a", "RKNE", "c"]),
                                 r"nan.c3d: marker\(s\) RKNE missing in every frame")
+    cases["repeated labels"] = (_ezc3d_file(tmp_path / "r.c3d", known, ["a", "b", "a"]),
+                                r"r.c3d: POINT:LABELS: .*repeated: a")
     cases["unknown units"] = (_ezc3d_file(tmp_path / "u.c3d", known, ["a", "b", "c"], units="ft"),
                               r"POINT:UNITS is 'ft'")
     good = _ezc3d_file(tmp_path / "walk.c3d", known, ["a", "b", "c"])

@@ -25,7 +25,7 @@ import pandas as pd
 
 from synergy_core.atomic import atomic_path
 from synergy_core.errors import DataFormatError, require
-from synergy_core.markers import Markers
+from synergy_core.markers import MarkerError, Markers
 
 UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 # (x, y, z) z-up -> (x, z, -y) y-up, and back
@@ -100,8 +100,8 @@ def read_c3d(path: str | Path, up: str = "auto") -> Markers:
     Raises
     ------
     DataFormatError
-        For an unreadable file, unknown units, no points, or a marker that is
-        missing in every frame (named in the message).
+        For an unreadable or truncated file, unknown units, no points, repeated
+        labels, or a marker that is missing in every frame (named in the message).
     """
     path = Path(path)
     if up not in ("auto", "y", "z"):
@@ -148,13 +148,16 @@ def read_c3d(path: str | Path, up: str = "auto") -> Markers:
         raise DataFormatError(
             f"{path}: marker(s) {', '.join(empty)} missing in every frame (all NaN or zero)"
         )
-    markers = Markers(
-        labels=tuple(labels),
-        positions=xyz,
-        fps=fps,
-        name=path.stem,
-        provenance={"source": str(path), "format": "c3d", "units": units, "up": up},
-    )
+    try:
+        markers = Markers(
+            labels=tuple(labels),
+            positions=xyz,
+            fps=fps,
+            name=path.stem,
+            provenance={"source": str(path), "format": "c3d", "units": units, "up": up},
+        )
+    except MarkerError as err:  # e.g. repeated labels
+        raise DataFormatError(f"{path}: POINT:LABELS: {err}") from None
     gaps = {label: n for label, n in markers.gaps.items() if n}
     if gaps:
         listed = ", ".join(f"{label} ({n} frames)" for label, n in gaps.items())
