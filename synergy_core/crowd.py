@@ -34,10 +34,17 @@ from scipy.spatial import cKDTree
 from synergy_core.convergence import angular_dispersion
 from synergy_core.coupling import CouplingGraph, PeriodicDrive
 from synergy_core.errors import ConfigError
+from synergy_core.following import DistanceFrequencyCoupling
 from synergy_core.gait import CycleSet
 from synergy_core.integrate import check_step, rk4_step
 from synergy_core.kinematics import angles_to_rotations, forward_kinematics
-from synergy_core.navigation import NavigationParams, Navigator, neighbour_pairs, turn_morph
+from synergy_core.navigation import (
+    NavigationParams,
+    Navigator,
+    heading_vector,
+    neighbour_pairs,
+    turn_morph,
+)
 from synergy_core.primitives import hopf, van_der_pol, van_der_pol_rate
 from synergy_core.rotations import axis_angle_matrix
 from synergy_core.skeleton import Skeleton
@@ -198,6 +205,45 @@ class StyleMorph:
     gamma: float
 
 
+@dataclass(frozen=True)
+class Following:
+    """Distance-frequency coupling of followers to a leader or to their own goal (2.5).
+
+    Each follower's gait frequency is ``omega0 + xi(gap)`` (see
+    :class:`synergy_core.following.DistanceFrequencyCoupling`) with ``gap`` the
+    distance to its target along its heading minus ``distance_m``: the follower
+    steps faster when it lags, slower when it is too close (m > 0), and so keeps
+    ``distance_m`` behind its target; with m < 0 the gap grows.
+
+    Parameters
+    ----------
+    followers : ndarray of int, shape (F,)
+    leaders : ndarray of int, shape (F,)
+        Avatar followed, or -1 to follow the follower's own (moving) goal.
+    coupling : DistanceFrequencyCoupling
+        ``omega0`` and ``m`` per follower (or shared).
+    distance_m : ndarray, shape (F,)
+        Distance kept behind the target, metres.
+    control : {"frequency", "stride"}
+        What the distance controls: the gait frequency (2.46), or, for marching in
+        lock-step (thesis 5.2.2.1, "distance-to-step-size coupling"), the stride:
+        the walking speed is scaled by ``(omega0 + xi(gap)) / omega0`` while the
+        frequency stays free for the phase coupling.
+    """
+
+    followers: np.ndarray
+    leaders: np.ndarray
+    coupling: DistanceFrequencyCoupling
+    distance_m: np.ndarray
+    control: str = "frequency"
+
+    def __post_init__(self) -> None:
+        if self.control not in ("frequency", "stride"):
+            raise ConfigError(
+                f"following control must be 'frequency' or 'stride', got {self.control!r}"
+            )
+
+
 @dataclass
 class CrowdRecord:
     """What a crowd simulation recorded (arrays per recorded frame).
@@ -275,6 +321,12 @@ class Crowd:
         Group label of each avatar (for :class:`StyleMorph`).
     styles : list of str, length S, optional
         Names of the S styles (default: the body's, else ``style0``, ...).
+    goal_velocity : ndarray, shape (N, 2), optional
+        Goals move at this velocity, m/s (a marching formation's slots).
+    body_styles : ndarray of int, shape (S,), optional
+        The body style whose gait cycle each of the S styles plays (default: style s
+        is body style s); lets a group walk a body style at its own speed or period.
+    following : Following, optional
     """
 
     def __init__(
@@ -302,6 +354,9 @@ class Crowd:
         perturbations: list[Perturbation] | None = None,
         groups: np.ndarray | None = None,
         styles: list[str] | None = None,
+        goal_velocity: np.ndarray | None = None,
+        following: Following | None = None,
+        body_styles: np.ndarray | None = None,
     ) -> None:
         self.positions = np.array(positions, dtype=float)
         n = len(self.positions)
@@ -320,9 +375,19 @@ class Crowd:
             raise ConfigError("style_weights, period_s and styles must agree on the styles")
         self.styles = list(styles)
         self.navigator = Navigator(headings, goals, navigation, columns, goal_radius_m)
+        self.goals0 = self.navigator.goals.copy()
+        self.goal_velocity = None if goal_velocity is None else np.asarray(goal_velocity, float)
+        self.following = following
+        self.gap = np.zeros(0 if following is None else len(following.followers))
         self.morphs = list(morphs or [])
         self.perturbations = list(perturbations or [])
         self.groups = np.zeros(n, int) if groups is None else np.asarray(groups, int)
+        S = self.base_weights.shape[1]
+        self.body_styles = np.arange(S) if body_styles is None else np.asarray(body_styles, int)
+        if body is not None and (
+            self.body_styles.shape != (S,) or np.any(self.body_styles >= len(body.styles))
+        ):
+            raise ConfigError(f"body_styles must give one of the body's styles for each of {S}")
         self.turn_styles = None
         if turning and body is not None and {TURN_LEFT, TURN_RIGHT} <= set(body.styles):
             self.turn_styles = (body.styles.index(TURN_LEFT), body.styles.index(TURN_RIGHT))
@@ -366,7 +431,13 @@ class Crowd:
         the oscillator's (at the fastest style and perturbation) plus the coupling's
         ``|k| lambda_max(L) + alpha``."""
         scale = max([1.0] + [p.frequency_scale for p in self.perturbations])
-        omega = float(2 * np.pi / self.period_s.min()) * scale
+        omega = float(2 * np.pi / self.period_s.min())
+        if self.following is not None and self.following.control == "frequency":
+            # |xi| <= |m| d_sat (sigmoid), or |m| times the 8 m range (linear)
+            c = self.following.coupling
+            reach = c.d_sat if c.xi == "sigmoid" else self.navigator.params.predict_range_m
+            omega = max(omega, float(np.max(np.abs(c.omega0) + np.abs(c.m) * reach)))
+        omega *= scale
         if self.oscillator == "hopf":
             rate = omega + 2.0  # eigenvalues of the Hopf Jacobian: |1 - 2 r^2 +- i omega|
         else:
@@ -384,8 +455,20 @@ class Crowd:
         return np.union1d(self.members, extra).astype(int)
 
     def _frequency(self) -> np.ndarray:
-        """Gait angular frequency of each avatar's style mix and perturbation, rad/s (5.5)."""
+        """Gait angular frequency of each avatar, rad/s: its style mix (5.5), or the
+        distance-frequency coupling of a follower (2.46), times a perturbation."""
         omega = 2 * np.pi * (self.weights @ (1.0 / self.period_s))
+        f = self.following
+        if f is not None:
+            own = f.leaders < 0
+            target = np.where(
+                own[:, None], self.navigator.goals[f.followers], self.positions[f.leaders]
+            )
+            ahead = heading_vector(self.navigator.heading[f.followers])
+            lead = np.einsum("fa,fa->f", target - self.positions[f.followers], ahead)
+            self.gap = lead - f.distance_m
+            if f.control == "frequency":
+                omega[f.followers] = f.coupling.omega(self.gap)
         for p in self.perturbations:
             if p.t_on <= self.t < p.t_off:
                 omega[p.avatar] *= p.frequency_scale
@@ -453,9 +536,15 @@ class Crowd:
         style_omega = 2 * np.pi * (self.weights @ (1.0 / self.period_s))
         self.navigator.step(self.positions, self.velocities, self.dt, 2 * np.pi / self.omega, pairs)
         speed = (self.weights @ self.speed_m_s) * self.omega / style_omega
+        f = self.following
+        if f is not None and f.control == "stride":
+            stride = f.coupling.omega(self.gap) / f.coupling.omega0
+            speed[f.followers] *= np.clip(stride, 0.0, None)
         self.velocities = self.navigator.velocities(self.positions, speed, pairs)
         self.positions = self.positions + self.dt * self.velocities
         self.t += self.dt
+        if self.goal_velocity is not None:
+            self.navigator.goals = self.goals0 + self.t * self.goal_velocity
         if len(self.navigator.columns):
             gap = self.navigator.columns.surface_distance(self.positions)
             self.min_column_gap_m = min(self.min_column_gap_m, float(gap.min()))
@@ -473,7 +562,9 @@ class Crowd:
             "weights": self.weights.copy(),
         }
         if self.body is not None:
-            dof = self.body.angles(self.phases(), self.weights)
+            to_body = np.zeros((len(self.styles), len(self.body.styles)))
+            to_body[np.arange(len(self.styles)), self.body_styles] = 1.0
+            dof = self.body.angles(self.phases(), self.weights @ to_body)
             out["angles"] = dof.astype(np.float32)
             out["positions"] = self.body.positions(dof, self.positions, out["headings"]).astype(
                 np.float32

@@ -28,13 +28,25 @@ import numpy as np
 from synergy_core.atomic import atomic_path
 from synergy_core.contraction import analyse
 from synergy_core.coupling import CouplingError, CouplingGraph, PeriodicDrive, adjacency
-from synergy_core.crowd import Crowd, CrowdRecord, CycleLibrary, Perturbation, StyleMorph
+from synergy_core.crowd import (
+    Crowd,
+    CrowdRecord,
+    CycleLibrary,
+    Following,
+    Perturbation,
+    StyleMorph,
+)
 from synergy_core.errors import ConfigError
+from synergy_core.following import DistanceFrequencyCoupling
 from synergy_core.navigation import Columns, NavigationParams, bearing
 
 #: Name of the single style of a scenario without a body (``body = "none"``); each
 #: group then gives its own ``period_s`` and ``speed_m_s``.
 _NO_BODY_STYLE = "walk"
+
+#: A follower whose final gap (distance kept minus the set distance) is below this
+#: has converged, metres.
+FOLLOW_TOLERANCE_M = 0.25
 
 
 class _Table:
@@ -129,6 +141,7 @@ class Group:
     speed_m_s: float | None
     period_s: float | None
     phase: str
+    goal_velocity: np.ndarray
     near_style: str | None = None
     near_distance_m: float = 4.0
     near_gamma: float = 2.0
@@ -156,6 +169,7 @@ class Scenario:
     columns: Columns
     sync_threshold: float
     sync_hold_s: float
+    following: list[dict] = field(default_factory=list)
     expect: dict = field(default_factory=dict)
 
     @property
@@ -203,6 +217,7 @@ def _group(t: _Table, index: int) -> Group:
         pos = origin + _rotate(_offsets(t), heading)
     jitter = t.get("jitter_m", float, 0.0, lambda v: v >= 0, "must be >= 0")
     rng = np.random.default_rng(t.get("seed", int, index))
+    slots = pos  # goals 'ahead' and 'offset' keep the layout's order (formation slots)
     pos = pos + rng.normal(0.0, jitter, pos.shape)
     n = len(pos)
     goal = t.get(
@@ -216,15 +231,17 @@ def _group(t: _Table, index: int) -> Group:
         goals = np.full((n, 2), np.nan)
     elif goal == "ahead":
         dist = t.get("goal_distance_m", float, check=_positive, problem="must be positive")
-        goals = pos + dist * np.array([np.cos(heading), -np.sin(heading)])
+        goals = slots + dist * np.array([np.cos(heading), -np.sin(heading)])
     elif goal == "offset":
-        goals = pos + t.point("goal_offset")
+        goals = slots + t.point("goal_offset")
     else:
         goals = t.points("goals")
         if len(goals) != n:
             raise t.err("goals", f"must have one [x, z] goal per avatar ({n}), got {len(goals)}")
+    goal_velocity = t.point("goal_velocity", [0.0, 0.0])
     group = Group(
         name=name,
+        goal_velocity=goal_velocity,
         positions=pos,
         heading=heading,
         style=t.get("style", str, "straight"),
@@ -333,6 +350,45 @@ def load(path_or_name: str | Path) -> Scenario:
             raise t.err("t_off", f"must be after t_on ({p.t_on})")
         t.done()
         perturbations.append(p)
+    following = []
+    for t in top.tables("following"):
+        leader = t.get(
+            "leader",
+            (int, str),
+            check=lambda v: v == "goal" or (isinstance(v, int) and 0 <= v < n),
+            problem=f"must be an avatar in 0..{n - 1} or 'goal'",
+        )
+        following.append(
+            {
+                "follower": t.get(
+                    "follower",
+                    int,
+                    check=lambda v: 0 <= v < n,
+                    problem=f"must be an avatar in 0..{n - 1}",
+                ),
+                "leader": -1 if leader == "goal" else leader,
+                "m": t.get("m", float, check=math.isfinite, problem="must be a finite gain"),
+                "xi": t.get(
+                    "xi",
+                    str,
+                    "sigmoid",
+                    lambda v: v in ("linear", "sigmoid"),
+                    "must be 'linear' or 'sigmoid'",
+                ),
+                "d_sat": t.get("d_sat", float, 0.5, _positive, "must be a positive distance"),
+                "distance_m": t.get("distance_m", float, 0.0, lambda v: v >= 0, "must be >= 0"),
+                "control": t.get(
+                    "control",
+                    str,
+                    "frequency",
+                    lambda v: v in ("frequency", "stride"),
+                    "must be 'frequency' or 'stride'",
+                ),
+            }
+        )
+        if following[-1]["follower"] == following[-1]["leader"]:
+            raise t.err("leader", "must differ from the follower")
+        t.done()
     nav_t = top.table("navigation")
     goal_radius = nav_t.get("goal_radius_m", float, 0.5, _positive, "must be positive")
     nav_fields = {k: nav_t.get(k, float) for k in list(nav_t.data) if k != "goal_radius_m"}
@@ -354,6 +410,7 @@ def load(path_or_name: str | Path) -> Scenario:
             "synchronized_within_s", float, None, _positive, "must be positive"
         ),
         "min_distance_m": expect.get("min_distance_m", float, None, _positive, "must be > 0"),
+        "following_converges": expect.get("following_converges", bool, None),
         "goals_reached": expect.get(
             "goals_reached", float, None, lambda v: 0 <= v <= 1, "must be a fraction in [0, 1]"
         ),
@@ -382,6 +439,7 @@ def load(path_or_name: str | Path) -> Scenario:
         columns=columns,
         sync_threshold=sync.get("threshold", float, 0.05, _positive, "must be positive"),
         sync_hold_s=sync.get("hold_s", float, 2.0, _positive, "must be positive"),
+        following=following,
         expect=exp,
     )
     for t in (osc, sync, nav_t, top):
@@ -442,10 +500,11 @@ def build(scenario: Scenario) -> Crowd:
         period = np.array([1.0])
         speed = np.array([1.0])
     else:
-        styles = body.styles
+        styles = list(body.styles)
         period, speed = body.period_s.copy(), body.speed_m_s.copy()
+    body_styles = list(range(len(styles)))
     # Groups that set their own period or speed get a private copy of their style.
-    weights, morphs, groups, positions, headings, goals = [], [], [], [], [], []
+    weights, morphs, groups, positions, headings, goals, moving = [], [], [], [], [], [], []
     rng = np.random.default_rng(scenario.seed)
     phase0 = []
     start = 0
@@ -457,6 +516,7 @@ def build(scenario: Scenario) -> Crowd:
             styles = styles + [f"{g.style}@{g.name}"]
             period = np.append(period, g.period_s if g.period_s else period[s])
             speed = np.append(speed, g.speed_m_s if g.speed_m_s else speed[s])
+            body_styles.append(s)
             s = len(styles) - 1
         weights.append((s, n))
         if g.near_style is not None:
@@ -471,6 +531,7 @@ def build(scenario: Scenario) -> Crowd:
         groups.append(np.full(n, gi))
         positions.append(g.positions)
         goals.append(g.goals)
+        moving.append(np.broadcast_to(g.goal_velocity, (n, 2)))
         heading = np.where(
             np.isnan(g.goals[:, 0]), g.heading, bearing(np.nan_to_num(g.goals - g.positions))
         )
@@ -483,6 +544,34 @@ def build(scenario: Scenario) -> Crowd:
     for s, n in weights:
         style_weights[row : row + n, s] = 1.0
         row += n
+    following = None
+    if scenario.following:
+        f = scenario.following
+        followers = np.array([x["follower"] for x in f])
+        leaders = np.array([x["leader"] for x in f])
+        w = style_weights
+        follower_omega = 2 * np.pi * (w[followers] @ (1.0 / period))
+        follower_speed = w[followers] @ speed
+        goal_speed = np.linalg.norm(np.concatenate(moving)[followers], axis=-1)
+        leader_speed = np.where(leaders < 0, goal_speed, w[leaders] @ speed)
+        xi = {x["xi"] for x in f}
+        control = {x["control"] for x in f}
+        if len(xi) > 1 or len(control) > 1:
+            raise ConfigError(
+                f"{scenario.source} [[following]]: use one 'xi' and one 'control' for all"
+            )
+        following = Following(
+            followers=followers,
+            leaders=leaders,
+            coupling=DistanceFrequencyCoupling(
+                omega0=follower_omega * leader_speed / follower_speed,  # matches the target
+                m=np.array([x["m"] for x in f]),
+                xi=xi.pop(),
+                d_sat=float(max(x["d_sat"] for x in f)),
+            ),
+            distance_m=np.array([x["distance_m"] for x in f]),
+            control=control.pop(),
+        )
     c = scenario.coupling
     drive = None
     if c is not None and c["drive_period_s"] is not None:
@@ -514,6 +603,9 @@ def build(scenario: Scenario) -> Crowd:
         perturbations=scenario.perturbations,
         groups=np.concatenate(groups),
         styles=styles,
+        goal_velocity=np.concatenate(moving) if np.any(np.concatenate(moving)) else None,
+        following=following,
+        body_styles=None if body is None else np.array(body_styles),
     )
 
 
@@ -578,6 +670,10 @@ def metrics(scenario: Scenario, crowd: Crowd) -> dict:
         "contraction": None if report is None else report.as_dict(),
         "contraction_bound_holds": bool(report is not None and report.holds),
     }
+    if crowd.following is not None:
+        out["following_gap_m"] = crowd.gap.tolist()
+        out["following_contracting"] = np.atleast_1d(crowd.following.coupling.contracting).tolist()
+        out["following_converged"] = bool(np.all(np.abs(crowd.gap) < FOLLOW_TOLERANCE_M))
     out["expect"] = {k: v for k, v in scenario.expect.items() if v is not None}
     out["agrees"] = agreement(out, scenario.expect)
     return out
@@ -596,6 +692,10 @@ def agreement(result: dict, expect: dict) -> dict:
     if expect.get("goals_reached") is not None:
         g = result["goals_reached"]
         checks["goals_reached"] = g is not None and g >= expect["goals_reached"]
+    if expect.get("following_converges") is not None:
+        checks["following_converges"] = (
+            result.get("following_converged") == expect["following_converges"]
+        )
     checks["all"] = all(checks.values())
     return checks
 

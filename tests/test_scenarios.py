@@ -135,6 +135,25 @@ def test_crossing_groups_keep_their_distance_change_style_and_arrive():
     assert far[:6, crouched].max() < 0.05 and far[6:, straight].max() < 0.05
 
 
+@pytest.mark.parametrize(("m", "converges"), [(6.0, True), (-6.0, False)])
+def test_father_son_following_converges_only_for_positive_gain(tmp_path, m, converges):
+    text = sc.resolve("father-son").read_text().replace("m = 6.0", f"m = {m}")
+    s = sc.load(write(tmp_path, text))
+    crowd, _, result = sc.run(s, duration_s=15.0)
+    gap = abs(result["following_gap_m"][0])
+    assert result["following_converged"] is converges
+    assert (gap < 0.1) if converges else (gap > 3.0)
+    assert result["following_contracting"] == [m > 0]
+
+
+def test_soldiers_fall_into_formation_and_lock_step():
+    s = sc.load("soldiers")
+    crowd, _, result = sc.run(s, duration_s=25.0)
+    assert result["synchronized"] and result["contraction_bound_holds"]
+    assert np.max(np.abs(result["following_gap_m"])) < 0.5  # everyone near its slot
+    assert result["min_distance_m"] >= 0.5
+
+
 def test_simulate_writes_npz_and_json(tmp_path, capsys):
     out = tmp_path / "run.npz"
     rc = main(["simulate", "thesis-7-leader-fulfils", "-o", str(out), "--duration", "2"])
