@@ -8,7 +8,7 @@ covers ``[col, col + 1) x [row, row + 1)``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -28,15 +28,16 @@ class Projection:
     kind : {"perspective", "orthographic"}
     yfov : float
         Vertical field of view in radians (perspective).
-    ymag : float
+    ymag : float or None
         Half the visible height in metres (orthographic); the width follows the aspect.
+        None: fitted to the figures by :meth:`CameraRig.lens`.
     znear, zfar : float
         Clipping distances in metres.
     """
 
     kind: str = "perspective"
     yfov: float = np.deg2rad(40.0)
-    ymag: float = 1.2
+    ymag: float | None = None
     znear: float = 0.05
     zfar: float = 200.0
 
@@ -45,7 +46,8 @@ class Projection:
             raise CameraError(
                 f"projection kind must be 'perspective' or 'orthographic', got {self.kind!r}"
             )
-        if not 0 < self.yfov < np.pi or self.ymag <= 0 or not 0 < self.znear < self.zfar:
+        bad_ymag = self.ymag is not None and self.ymag <= 0
+        if not 0 < self.yfov < np.pi or bad_ymag or not 0 < self.znear < self.zfar:
             raise CameraError(
                 f"need 0 < yfov < pi, ymag > 0, 0 < znear < zfar (got yfov={self.yfov}, "
                 f"ymag={self.ymag}, znear={self.znear}, zfar={self.zfar})"
@@ -55,6 +57,8 @@ class Projection:
         """OpenGL projection matrix (4, 4), identical to pyrender's for the same lens."""
         aspect = width / height
         n, f = self.znear, self.zfar
+        if self.kind == "orthographic" and self.ymag is None:
+            raise CameraError("orthographic projection without ymag: fit it with CameraRig.lens")
         P = np.zeros((4, 4))
         if self.kind == "perspective":
             t = np.tan(self.yfov / 2.0)
@@ -295,16 +299,7 @@ class CameraRig:
         ndarray, shape (F, 4, 4)
         """
         F = positions.shape[0]
-        flat = positions.reshape(F, -1, 3)
-        if self.kind == "follow":
-            centre = _low_pass(flat.mean(axis=1), fps, self.follow_smoothing_s)
-            spread = flat - centre[:, None, :]
-            half = np.abs(spread).max(axis=(0, 1))
-        else:
-            lo, hi = flat.min(axis=(0, 1)), flat.max(axis=(0, 1))
-            centre = np.broadcast_to((lo + hi) / 2.0, (F, 3))
-            half = (hi - lo) / 2.0
-        radius = float(np.linalg.norm(half)) + 0.1
+        centre, radius = self._target(positions, fps)
         distance = self.distance or self._framing_distance(radius, width, height)
         azimuth = np.deg2rad(azimuth_of(self.viewpoint)) + heading_of(positions)
         if self.kind == "orbit":
@@ -317,6 +312,29 @@ class CameraRig:
         )
         return look_at(centre + distance * direction, centre)
 
+    def _target(self, positions: np.ndarray, fps: float) -> tuple[np.ndarray, float]:
+        """Point looked at per frame (F, 3) and the radius (m) of a sphere around it
+        that holds every joint of every frame."""
+        F = positions.shape[0]
+        flat = positions.reshape(F, -1, 3)
+        if self.kind == "follow":
+            centre = _low_pass(flat.mean(axis=1), fps, self.follow_smoothing_s)
+            half = np.abs(flat - centre[:, None, :]).max(axis=(0, 1))
+        else:
+            lo, hi = flat.min(axis=(0, 1)), flat.max(axis=(0, 1))
+            centre = np.broadcast_to((lo + hi) / 2.0, (F, 3))
+            half = (hi - lo) / 2.0
+        return centre, float(np.linalg.norm(half)) + 0.1
+
+    def lens(self, positions: np.ndarray, fps: float, width: int, height: int) -> Projection:
+        """The projection used for a clip: an orthographic ``ymag`` of None is fitted so
+        that the sphere holding the figures fills the smaller image dimension."""
+        p = self.projection
+        if p.kind == "perspective" or p.ymag is not None:
+            return p
+        _, radius = self._target(positions, fps)
+        return replace(p, ymag=radius / min(1.0, width / height))
+
     def _framing_distance(self, radius: float, width: int, height: int) -> float:
         """Distance at which a sphere of ``radius`` metres fits the smaller field of view."""
         if self.projection.kind == "orthographic":
@@ -327,9 +345,9 @@ class CameraRig:
 
     def cameras(self, positions: np.ndarray, fps: float, width: int, height: int) -> list[Camera]:
         """One :class:`Camera` per frame (for projecting points in tests and analyses)."""
+        lens = self.lens(positions, fps, width, height)
         return [
-            Camera(self.projection, pose, width, height)
-            for pose in self.poses(positions, fps, width, height)
+            Camera(lens, pose, width, height) for pose in self.poses(positions, fps, width, height)
         ]
 
 

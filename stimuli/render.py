@@ -118,8 +118,8 @@ class AvatarRenderer:
     n_avatars : int
     width, height : int
         Output size in pixels.
-    rig_projection : Projection
-        Camera lens.
+    projection : Projection
+        Camera lens (orthographic lenses with their ``ymag`` set).
     look : Look
     bounds : ndarray, shape (2, 3)
         Box (min, max corners, metres) that holds the figures in every frame; the floor
@@ -389,12 +389,13 @@ def render_frames(
     if width < 16 or height < 16:
         raise RenderError(f"image size {width}x{height} is too small (at least 16x16)")
     poses = rig.poses(figures.positions, figures.fps, width, height)
+    lens = rig.lens(figures.positions, figures.fps, width, height)
     if look.mode == "pointlight":
         rng = np.random.default_rng(seed)
         markers = apply_condition(
             point_light_markers(figures), look.condition, rng, figures.fps, period_s
         )
-        pixels = project(markers, poses, rig.projection, width, height)  # (F, N, M, 2)
+        pixels = project(markers, poses, lens, width, height)  # (F, N, M, 2)
         for f in range(figures.n_frames):
             yield draw_dots(pixels[f].reshape(-1, 2), width, height, look.dot_radius_px)
         return
@@ -407,7 +408,7 @@ def render_frames(
         figures.n_avatars,
         width,
         height,
-        rig.projection,
+        lens,
         look,
         figure_bounds(positions, float(puppet.radii.max())),
     ) as renderer:

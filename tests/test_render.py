@@ -38,7 +38,7 @@ def test_projection_matrix_is_pyrenders(kind):
     [
         CameraRig("fixed", viewpoint="side"),
         CameraRig("orbit", viewpoint="front", orbit_period_s=1.0, elevation_deg=25),
-        CameraRig("follow", viewpoint=30, projection=Projection("orthographic", ymag=1.1)),
+        CameraRig("follow", viewpoint=30, projection=Projection("orthographic")),
     ],
     ids=["fixed", "orbit", "follow-ortho"],
 )
