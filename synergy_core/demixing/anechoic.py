@@ -16,6 +16,7 @@ import numpy as np
 from synergy_core.demixing.base import DemixingBase
 from synergy_core.demixing.delays import fit_delay_weight, refit_weights
 from synergy_core.demixing.initialise import nmf_start, pca_start
+from synergy_core.demixing.pairs import pair_sweep
 from synergy_core.demixing.shifts import circular_shift, shifted_sources
 from synergy_core.demixing.sources import nonperiodic_sources, periodic_sources
 from synergy_core.demixing.validation import DemixingInputError, check_n_sources, check_signals
@@ -49,6 +50,10 @@ class AnechoicDemixing(DemixingBase):
         Largest number of alternations per start.
     tol : float
         Stop when the relative change of ||X - O||_F falls below ``tol``.
+    pair_sweeps : int
+        When the alternation has converged, up to this many sweeps of the joint
+        delay search over pairs of periodic sources (:mod:`~synergy_core.demixing.pairs`);
+        where one improves the fit, the alternation goes on. 0: the plain alternation.
     random_state : int or None
         Seed of the random starts; the same seed gives identical results.
 
@@ -78,6 +83,7 @@ class AnechoicDemixing(DemixingBase):
         init: str = "nmf+pca",
         max_iter: int = 100,
         tol: float = 1e-4,
+        pair_sweeps: int = 2,
         random_state: int | None = None,
     ):
         self.n_sources = n_sources
@@ -88,6 +94,7 @@ class AnechoicDemixing(DemixingBase):
         self.init = init
         self.max_iter = max_iter
         self.tol = tol
+        self.pair_sweeps = pair_sweeps
         self.random_state = random_state
 
     # -- hyper-parameters -------------------------------------------------------------
@@ -153,7 +160,7 @@ class AnechoicDemixing(DemixingBase):
         P, Q = np.flatnonzero(periodic), np.flatnonzero(~periodic)
         C = weights[:, :, None] * shifted_sources(sources, delays, periodic)  # (m, n, T)
         err_prev = np.linalg.norm(Xc - C.sum(axis=1))
-        n_iter = 0
+        n_iter = escapes = 0
         while n_iter < int(self.max_iter):
             n_iter += 1
             _delay_weight_pass(Xc, sources, weights, delays, C, periodic, max_delay)
@@ -175,6 +182,11 @@ class AnechoicDemixing(DemixingBase):
             err = np.linalg.norm(Xc - C.sum(axis=1))
             converged = abs(err_prev - err) <= self.tol * err_prev
             err_prev = err
+            if converged and escapes < int(self.pair_sweeps) and P.size > 1:
+                escapes += 1
+                if pair_sweep(Xc, sources, weights, delays, C, periodic):
+                    err_prev = np.linalg.norm(Xc - C.sum(axis=1))
+                    continue
             if converged:
                 break
         return sources, weights, delays, err_prev, n_iter
@@ -186,11 +198,17 @@ class AnechoicDemixing(DemixingBase):
         C = np.zeros((m, n, Xc.shape[1]))
         max_delay = self._max_delay(Xc.shape[1])
         err_prev = np.linalg.norm(Xc)
+        escapes = 0
         for _ in range(int(self.max_iter)):
             _delay_weight_pass(Xc, self.sources_, weights, delays, C, self.periodic_, max_delay)
             err = np.linalg.norm(Xc - C.sum(axis=1))
             converged = abs(err_prev - err) <= self.tol * err_prev
             err_prev = err
+            if converged and escapes < int(self.pair_sweeps) and self.periodic_.sum() > 1:
+                escapes += 1
+                if pair_sweep(Xc, self.sources_, weights, delays, C, self.periodic_):
+                    err_prev = np.linalg.norm(Xc - C.sum(axis=1))
+                    continue
             if converged:
                 break
         weights = refit_weights(Xc, shifted_sources(self.sources_, delays, self.periodic_))
