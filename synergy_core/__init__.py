@@ -3,9 +3,19 @@
 No rendering and no PsychoPy here; those live in ``stimuli`` and ``experiments``.
 """
 
+from synergy_core.demixing import AnechoicDemixing, ICADemixing, PCADemixing
 from synergy_core.errors import SynergyError
+from synergy_core.model import SynergyModel
 from synergy_core.motion import Motion
 from synergy_core.skeleton import Skeleton
 
-__all__ = ["Motion", "Skeleton", "SynergyError"]
+__all__ = [
+    "AnechoicDemixing",
+    "ICADemixing",
+    "Motion",
+    "PCADemixing",
+    "Skeleton",
+    "SynergyError",
+    "SynergyModel",
+]
 __version__ = "0.1.0"
