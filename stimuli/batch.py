@@ -131,6 +131,7 @@ def render_cell(design: Design, cell: Cell, out_dir: str | Path) -> dict:
         mode=mode,
         condition=condition,
         dot_radius_px=r["dot_radius_px"],
+        markers=tuple(r["markers"]) or None,
         floor=r["floor"],
         shadows=r["shadows"],
         antialias=r["antialias"],
@@ -296,19 +297,18 @@ def _parallel(design: Design, cells: list[Cell], out: Path, jobs: int, scheduler
             futures = {
                 client.submit(render_cell, design, c, str(out), pure=False): c for c in cells
             }
-            for fut in distributed.as_completed(futures):
-                cell = futures[fut]
-                try:
-                    yield cell, fut.result()
-                except Exception as err:  # reported per cell, the batch goes on
-                    yield cell, err
+            yield from _as_finished(futures, distributed.as_completed)
         return
     ctx = multiprocessing.get_context("spawn")  # no OpenGL state is inherited by fork
     with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
         futures = {pool.submit(render_cell, design, c, str(out)): c for c in cells}
-        for fut in cf.as_completed(futures):
-            cell = futures[fut]
-            try:
-                yield cell, fut.result()
-            except Exception as err:  # reported per cell, the batch goes on
-                yield cell, err
+        yield from _as_finished(futures, cf.as_completed)
+
+
+def _as_finished(futures: dict, as_completed):
+    """(cell, result or exception) per future, in the order they finish."""
+    for fut in as_completed(futures):
+        try:
+            yield futures[fut], fut.result()
+        except Exception as err:  # reported per cell, the batch goes on
+            yield futures[fut], err

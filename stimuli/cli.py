@@ -49,6 +49,7 @@ def register(sub) -> None:
     r.add_argument("--elevation", type=float, default=10.0, help="camera elevation, degrees")
     r.add_argument("--orthographic", action="store_true", help="orthographic projection")
     r.add_argument("--dot-radius", type=float, default=4.0, help="point-light dot radius, px")
+    r.add_argument("--markers", help="comma-separated point-light markers (default all 13)")
     r.add_argument("--no-floor", action="store_true")
     r.add_argument("--shadows", action="store_true")
     r.add_argument("--antialias", choices=("msaa", "none"), default="msaa")
@@ -86,6 +87,7 @@ def _render(args) -> int:
         mode=args.mode,
         condition=args.condition,
         dot_radius_px=args.dot_radius,
+        markers=None if args.markers is None else tuple(args.markers.split(",")),
         floor=not args.no_floor,
         shadows=args.shadows,
         antialias=args.antialias,

@@ -14,6 +14,8 @@ Example (``stimuli/designs/naturalness.toml``)::
     duration_s = 3.0
     camera = "follow"           # fixed | orbit | follow
     format = "mp4"              # mp4 | png
+    markers = []                # point-light markers shown (default: all 13)
+    n_avatars = 1               # avatars of the online source, side by side
 
     [factors]
     source = ["original"]       # original | offline | online | pca | run
@@ -70,6 +72,7 @@ RENDER_DEFAULTS = {
     "elevation_deg": 10.0,
     "projection": "perspective",
     "dot_radius_px": 4.0,
+    "markers": [],
     "floor": True,
     "shadows": True,
     "antialias": "msaa",
@@ -202,6 +205,7 @@ def load_design(path: str | Path) -> Design:
         "camera": render["camera"] in ("fixed", "orbit", "follow"),
         "projection": render["projection"] in ("perspective", "orthographic"),
         "dot_radius_px": render["dot_radius_px"] > 0,
+        "markers": all(isinstance(m, str) for m in render["markers"]),
         "antialias": render["antialias"] in ("msaa", "none"),
         "n_avatars": render["n_avatars"] >= 1,
         "format": render["format"] in ("mp4", "png"),

@@ -53,6 +53,10 @@ class Look:
         ``upright`` and ``inverted``.
     dot_radius_px : float
         Point-light dot radius, pixels.
+    markers : tuple of str, optional
+        Point-light markers to show, labels of
+        :func:`synergy_core.markers.point_light_set` (head, left_shoulder, ...);
+        default all 13.
     colours : tuple of RGB tuples, optional
         Avatar colours (0..1), cycled over avatars; default ``PALETTE``.
     floor, shadows : bool
@@ -80,6 +84,7 @@ class Look:
     mode: str = "avatar"
     condition: str = "upright"
     dot_radius_px: float = 3.0
+    markers: tuple[str, ...] | None = None
     colours: tuple[tuple[float, float, float], ...] = PALETTE
     floor: bool = True
     shadows: bool = False
@@ -351,15 +356,27 @@ def figure_bounds(positions: np.ndarray, radius_m: float) -> np.ndarray:
     return np.stack([flat.min(axis=0) - radius_m, flat.max(axis=0) + radius_m])
 
 
-def point_light_markers(figures: Figures) -> np.ndarray:
+def point_light_markers(figures: Figures, labels: tuple[str, ...] | None = None) -> np.ndarray:
     """Point-light marker trajectories (F, N, M, 3) of the standard marker set.
 
     Markers (head, shoulders, elbows, wrists, hips, knees, ankles) come from
-    :func:`synergy_core.markers.point_light_set`, mapped to the rig by name rules.
+    :func:`synergy_core.markers.point_light_set`, mapped to the rig by name rules;
+    ``labels`` keeps a subset, in the set's order.
     """
     from synergy_core.markers import point_light_set
 
-    return point_light_set(figures.skeleton()).positions(figures.positions)
+    marker_set = point_light_set(figures.skeleton())
+    markers = marker_set.positions(figures.positions)
+    if labels is None:
+        return markers
+    unknown = sorted(set(labels) - set(marker_set.labels))
+    if unknown or not labels:
+        raise RenderError(
+            f"unknown point-light marker(s) {', '.join(unknown) or '(none given)'}; "
+            f"markers are {', '.join(marker_set.labels)}"
+        )
+    keep = [i for i, label in enumerate(marker_set.labels) if label in labels]
+    return markers[:, :, keep]
 
 
 def render_frames(
@@ -393,7 +410,7 @@ def render_frames(
     if look.mode == "pointlight":
         rng = np.random.default_rng(seed)
         markers = apply_condition(
-            point_light_markers(figures), look.condition, rng, figures.fps, period_s
+            point_light_markers(figures, look.markers), look.condition, rng, figures.fps, period_s
         )
         pixels = project(markers, poses, lens, width, height)  # (F, N, M, 2)
         for f in range(figures.n_frames):

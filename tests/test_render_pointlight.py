@@ -16,7 +16,7 @@ from stimuli.pointlight import (
     phase_scramble,
     spatial_scramble,
 )
-from stimuli.render import Look, point_light_markers, render_frames
+from stimuli.render import Look, RenderError, point_light_markers, render_frames
 
 W, H = 160, 120
 
@@ -117,6 +117,19 @@ def test_conditions_render_thirteen_dots_reproducibly(walk, condition):
     if condition in ("spatial", "phase"):
         c = np.stack(list(render_frames(walk, rig, W, H, look, seed=4)))
         assert not np.array_equal(a, c)
+
+
+def test_marker_subset(walk):
+    three = ("head", "left_ankle", "right_ankle")
+    m = point_light_markers(walk, three)
+    full = point_light_markers(walk)
+    assert m.shape == (walk.n_frames, 1, 3, 3)
+    np.testing.assert_array_equal(m[:, :, 0], full[:, :, 0])  # the head comes first
+    look = Look(mode="pointlight", markers=three, dot_radius_px=1.5)
+    frame = next(render_frames(walk, CameraRig("fixed", viewpoint="side"), W, H, look))
+    assert 3 * 4 <= (frame[..., 0] > 128).sum() <= 3 * 16
+    with pytest.raises(RenderError, match="unknown point-light marker.*nose"):
+        point_light_markers(walk, ("head", "nose"))
 
 
 def test_unknown_condition():
