@@ -18,6 +18,8 @@ from stimuli.design import load_design
 from stimuli.video import read_video, sha256_of
 from synergy_core.errors import ConfigError
 
+pytestmark = pytest.mark.render  # needs an OpenGL context
+
 DESIGN = """
 [design]
 name = "tiny"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from stimuli.camera import CameraRig
 from stimuli.figures import Figures, load_figures
@@ -11,6 +12,8 @@ from stimuli.render import PALETTE, point_light_markers
 from stimuli.video import read_video
 from synergy_core.cli import main
 from synergy_core.io.c3d import read_c3d
+
+pytestmark = pytest.mark.render  # needs an OpenGL context
 
 
 def test_crowd_videos_show_every_walker(tmp_path):

@@ -10,6 +10,8 @@ from stimuli.figures import load_figures
 from stimuli.render import Look, render_frames
 from stimuli.video import VideoError, read_video, sha256_of, write_mp4, write_png_sequence
 
+pytestmark = pytest.mark.render  # needs an OpenGL context
+
 
 @pytest.fixture(scope="module")
 def walk_frames() -> list[np.ndarray]:
