@@ -59,8 +59,8 @@ def learning_data(dataset: str, T: int = 100) -> LearningData:
 
     if dataset not in DATASETS:
         raise DemixingInputError(f"unknown dataset {dataset!r}; use one of {DATASETS}")
-    motions = load_dataset(dataset)
     if dataset == "deepmimic":
+        motions = load_dataset(dataset, clips=list(DEEPMIMIC_GAIT + DEEPMIMIC_ONE_SHOT))
         cycles = gait.cycle_set({c: motions[c] for c in DEEPMIMIC_GAIT}, T=T)
         matrix = StyleMatrix.from_cycle_set(cycles, by="clip")
         labels = cycles.dof_labels
@@ -70,6 +70,7 @@ def learning_data(dataset: str, T: int = 100) -> LearningData:
         held = None
         clips = list(DEEPMIMIC_GAIT) + list(DEEPMIMIC_ONE_SHOT)
     else:
+        motions = load_dataset(dataset, clips=[WALK_TAKE])
         cycles = gait.cycle_set({WALK_TAKE: motions[WALK_TAKE]}, T=T)
         mask = holdout_mask(cycles)
         matrix = StyleMatrix.from_cycle_set(cycles, by="style", mask=~mask)
