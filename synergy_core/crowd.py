@@ -244,6 +244,53 @@ class Following:
             )
 
 
+@dataclass(frozen=True)
+class ZoneCoupling:
+    """Couplings that hold only inside a zone (the folk dance's corridor, thesis 5.2.2.1).
+
+    An edge ``A_ij`` of the base graph couples avatars i and j while both are inside
+    the rectangle; the drive feeds (gain alpha) the avatars inside. Outside, the
+    avatars run uncoupled with their gait frequency scaled by ``outside_scale``
+    (they hurry back to the entrance).
+
+    Parameters
+    ----------
+    rect : tuple of float
+        ``(x_min, x_max, z_min, z_max)``, metres.
+    adjacency : ndarray, shape (N, N)
+        Base graph over all avatars.
+    k, alpha : float
+        Gains, 1/s.
+    drive : PeriodicDrive, optional
+        The beat (virtual leader) of the avatars inside.
+    outside_scale : ndarray, shape (N,)
+        Gait-frequency factor outside the zone.
+    """
+
+    rect: tuple[float, float, float, float]
+    adjacency: np.ndarray
+    k: float
+    alpha: float
+    drive: PeriodicDrive | None
+    outside_scale: np.ndarray
+
+    def inside(self, positions: np.ndarray) -> np.ndarray:
+        """Bool (N,): avatars inside the zone."""
+        x0, x1, z0, z1 = self.rect
+        x, z = positions[:, 0], positions[:, 1]
+        return (x >= x0) & (x <= x1) & (z >= z0) & (z <= z1)
+
+    def graph(self, inside: np.ndarray) -> CouplingGraph:
+        """The coupling graph of the avatars inside (edges to outside switched off)."""
+        mask = inside[:, None] & inside[None, :]
+        return CouplingGraph(
+            self.adjacency * mask,
+            self.k,
+            alpha=self.alpha if self.drive else 0.0,
+            leader_mask=inside.copy(),
+        )
+
+
 @dataclass
 class CrowdRecord:
     """What a crowd simulation recorded (arrays per recorded frame).
@@ -323,6 +370,14 @@ class Crowd:
         Names of the S styles (default: the body's, else ``style0``, ...).
     goal_velocity : ndarray, shape (N, 2), optional
         Goals move at this velocity, m/s (a marching formation's slots).
+    waypoints : ndarray, shape (N, W, 2), optional
+        Cyclic paths: an avatar walks through its waypoints in turn, starting with
+        the first, instead of stopping at a goal (NaN rows: none).
+    zone : ZoneCoupling, optional
+        State-dependent coupling instead of ``coupling``.
+    partners : ndarray of int, shape (P, 2), optional
+        Pairs whose phase difference is tracked (``partner_phase``, ``partner_inside``
+        per step: the absolute wrapped difference, and whether both are in the zone).
     body_styles : ndarray of int, shape (S,), optional
         The body style whose gait cycle each of the S styles plays (default: style s
         is body style s); lets a group walk a body style at its own speed or period.
@@ -357,6 +412,9 @@ class Crowd:
         goal_velocity: np.ndarray | None = None,
         following: Following | None = None,
         body_styles: np.ndarray | None = None,
+        waypoints: np.ndarray | None = None,
+        zone: ZoneCoupling | None = None,
+        partners: np.ndarray | None = None,
     ) -> None:
         self.positions = np.array(positions, dtype=float)
         n = len(self.positions)
@@ -375,6 +433,17 @@ class Crowd:
             raise ConfigError("style_weights, period_s and styles must agree on the styles")
         self.styles = list(styles)
         self.navigator = Navigator(headings, goals, navigation, columns, goal_radius_m)
+        self.waypoints = None if waypoints is None else np.asarray(waypoints, dtype=float)
+        self.waypoint = np.zeros(n, dtype=int)
+        if self.waypoints is not None:
+            walking = ~np.isnan(self.waypoints[:, 0, 0])
+            self.navigator.passing = walking
+            self.navigator.goals[walking] = self.waypoints[walking, 0]
+        self.zone = zone
+        self.partners = None if partners is None else np.asarray(partners, dtype=int)
+        self.partner_phase: list[np.ndarray] = []
+        self.partner_inside: list[np.ndarray] = []
+        self._zone_graph: tuple[bytes, CouplingGraph] | None = None
         self.goals0 = self.navigator.goals.copy()
         self.goal_velocity = None if goal_velocity is None else np.asarray(goal_velocity, float)
         self.following = following
@@ -431,6 +500,8 @@ class Crowd:
         the oscillator's (at the fastest style and perturbation) plus the coupling's
         ``|k| lambda_max(L) + alpha``."""
         scale = max([1.0] + [p.frequency_scale for p in self.perturbations])
+        if self.zone is not None:
+            scale *= max(1.0, float(self.zone.outside_scale.max()))
         omega = float(2 * np.pi / self.period_s.min())
         if self.following is not None and self.following.control == "frequency":
             # |xi| <= |m| d_sat (sigmoid), or |m| times the 8 m range (linear)
@@ -442,9 +513,13 @@ class Crowd:
             rate = omega + 2.0  # eigenvalues of the Hopf Jacobian: |1 - 2 r^2 +- i omega|
         else:
             rate = van_der_pol_rate(self.vdp["zeta"], self.vdp["a"], omega)
-        if self.coupling is not None:
-            rate += abs(self.coupling.k) * float(np.linalg.eigvalsh(self.coupling.laplacian_)[-1])
-            rate += self.coupling.alpha
+        for graph in (
+            self.coupling,
+            None if self.zone is None else self.zone.graph(np.ones(self.n, bool)),
+        ):
+            if graph is not None:
+                rate += abs(graph.k) * float(np.linalg.eigvalsh(graph.laplacian_)[-1])
+                rate += graph.alpha
         return rate
 
     def _sync_set(self) -> np.ndarray:
@@ -469,6 +544,9 @@ class Crowd:
             self.gap = lead - f.distance_m
             if f.control == "frequency":
                 omega[f.followers] = f.coupling.omega(self.gap)
+        if self.zone is not None:
+            outside = ~self.zone.inside(self.positions)
+            omega[outside] *= self.zone.outside_scale[outside]
         for p in self.perturbations:
             if p.t_on <= self.t < p.t_off:
                 omega[p.avatar] *= p.frequency_scale
@@ -511,6 +589,13 @@ class Crowd:
         the stages by O(dt) per step.
         """
         out = np.zeros_like(self.state)
+        if self.zone is not None:
+            inside = self.zone.inside(self.positions)
+            key = inside.tobytes()
+            if self._zone_graph is None or self._zone_graph[0] != key:
+                self._zone_graph = (key, self.zone.graph(inside))
+            lead = None if self.zone.drive is None else self.zone.drive.state(self.t)
+            out += self._zone_graph[1].force(self.state, lead, self.t)
         if self.coupling is not None:
             if self.leader is not None:
                 lead = self.state[self.leader]
@@ -543,11 +628,23 @@ class Crowd:
         self.velocities = self.navigator.velocities(self.positions, speed, pairs)
         self.positions = self.positions + self.dt * self.velocities
         self.t += self.dt
+        if self.waypoints is not None:
+            passed = self.navigator.passing & self.navigator.reached(self.positions)
+            self.waypoint[passed] = (self.waypoint[passed] + 1) % self.waypoints.shape[1]
+            self.navigator.goals[passed] = self.waypoints[passed, self.waypoint[passed]]
         if self.goal_velocity is not None:
             self.navigator.goals = self.goals0 + self.t * self.goal_velocity
         if len(self.navigator.columns):
             gap = self.navigator.columns.surface_distance(self.positions)
             self.min_column_gap_m = min(self.min_column_gap_m, float(gap.min()))
+        if self.partners is not None:
+            ph = self.phases()
+            a, b = self.partners[:, 0], self.partners[:, 1]
+            self.partner_phase.append(np.abs(np.angle(np.exp(1j * (ph[a] - ph[b])))))
+            inside = self.zone.inside(self.positions) if self.zone is not None else None
+            self.partner_inside.append(
+                np.ones(len(a), bool) if inside is None else inside[a] & inside[b]
+            )
         if len(self.sync_set) > 1:
             self.dispersion.append(float(angular_dispersion(self.phases()[self.sync_set])))
 

@@ -465,6 +465,12 @@ class Navigator:
     columns : Columns, optional
     goal_radius_m : float
         An avatar closer than this to its goal has reached it.
+
+    Attributes
+    ----------
+    passing : ndarray of bool, shape (N,)
+        Avatars whose goal is a waypoint to walk through (no slowing, no stop);
+        the caller moves their goal on when it is reached.
     """
 
     def __init__(
@@ -483,6 +489,7 @@ class Navigator:
         self.goal_radius_m = float(goal_radius_m)
         self.turn_rate = np.zeros_like(self.heading)
         self.speed = np.ones_like(self.heading)
+        self.passing = np.zeros(len(self.heading), dtype=bool)
 
     def reached(self, positions: np.ndarray) -> np.ndarray:
         """Bool (N,): within ``goal_radius_m`` of the goal (False without a goal)."""
@@ -518,7 +525,9 @@ class Navigator:
         self.speed = speed_factor(clear, p)
         to_goal = np.linalg.norm(self.goals - positions, axis=-1)
         arrive = np.clip(np.nan_to_num(to_goal, nan=np.inf) / p.slow_distance_m, 0.0, 1.0)
-        return np.where(self.reached(positions), 0.0, self.speed * arrive)
+        arrive = np.where(self.passing, 1.0, arrive)
+        stop = self.reached(positions) & ~self.passing
+        return np.where(stop, 0.0, self.speed * arrive)
 
     def velocities(
         self, positions: np.ndarray, speed: np.ndarray | float, pairs: Pairs

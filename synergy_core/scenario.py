@@ -35,6 +35,7 @@ from synergy_core.crowd import (
     Following,
     Perturbation,
     StyleMorph,
+    ZoneCoupling,
 )
 from synergy_core.errors import ConfigError
 from synergy_core.following import DistanceFrequencyCoupling
@@ -142,6 +143,7 @@ class Group:
     period_s: float | None
     phase: str
     goal_velocity: np.ndarray
+    waypoints: np.ndarray | None = None
     near_style: str | None = None
     near_distance_m: float = 4.0
     near_gamma: float = 2.0
@@ -170,6 +172,7 @@ class Scenario:
     sync_threshold: float
     sync_hold_s: float
     following: list[dict] = field(default_factory=list)
+    zone: dict | None = None
     expect: dict = field(default_factory=dict)
 
     @property
@@ -239,8 +242,10 @@ def _group(t: _Table, index: int) -> Group:
         if len(goals) != n:
             raise t.err("goals", f"must have one [x, z] goal per avatar ({n}), got {len(goals)}")
     goal_velocity = t.point("goal_velocity", [0.0, 0.0])
+    waypoints = t.points("waypoints", None)
     group = Group(
         name=name,
+        waypoints=waypoints,
         goal_velocity=goal_velocity,
         positions=pos,
         heading=heading,
@@ -312,6 +317,50 @@ def _coupling(t: _Table, n: int) -> dict | None:
         raise t.err("alpha", "> 0 needs a 'leader' avatar or a 'drive_period_s'")
     t.done()
     return out
+
+
+def _zone(t: _Table, n: int) -> dict | None:
+    """The ``[zone]`` table: couplings inside a rectangle between partners and couples."""
+    if not t.data:
+        return None
+    rect = t.get("rect", list)
+    if len(rect) != 4 or not all(isinstance(v, (int, float)) for v in rect):
+        raise t.err("rect", f"must be [x_min, x_max, z_min, z_max] in metres, got {rect!r}")
+    partners = t.get("partners", list)
+    try:
+        pairs = np.asarray(partners, dtype=int)
+    except (TypeError, ValueError):
+        raise t.err("partners", "must be a list of [a, b] avatar index pairs") from None
+    if pairs.ndim != 2 or pairs.shape[1] != 2 or pairs.min() < 0 or pairs.max() >= n:
+        raise t.err("partners", f"must be a list of [a, b] avatar index pairs in 0..{n - 1}")
+    out = {
+        "rect": tuple(float(v) for v in rect),
+        "partners": pairs,
+        "k": t.get("k", float, check=math.isfinite, problem="must be a finite gain"),
+        "alpha": t.get("alpha", float, 0.0, lambda v: v >= 0, "must be >= 0"),
+        "drive_period_s": t.get("drive_period_s", float, None, _positive, "must be positive"),
+        "outside_frequency_scale": t.get(
+            "outside_frequency_scale", float, 1.0, _positive, "must be positive"
+        ),
+        "outside_frequency_spread": t.get(
+            "outside_frequency_spread", float, 0.0, lambda v: 0 <= v < 1, "must be in [0, 1)"
+        ),
+    }
+    if out["alpha"] > 0 and out["drive_period_s"] is None:
+        raise t.err("alpha", "> 0 needs a 'drive_period_s' (the beat)")
+    t.done()
+    return out
+
+
+def couples_adjacency(partners: np.ndarray, n: int) -> np.ndarray:
+    """Partners coupled to each other and to the couples before and after them in the list."""
+    a = np.zeros((n, n))
+    a[partners[:, 0], partners[:, 1]] = 1.0
+    for c0, c1 in zip(partners[:-1], partners[1:], strict=True):
+        a[np.ix_(c0, c1)] = 1.0
+    a = np.maximum(a, a.T)
+    np.fill_diagonal(a, 0.0)
+    return a
 
 
 def load(path_or_name: str | Path) -> Scenario:
@@ -389,6 +438,7 @@ def load(path_or_name: str | Path) -> Scenario:
         if following[-1]["follower"] == following[-1]["leader"]:
             raise t.err("leader", "must differ from the follower")
         t.done()
+    zone = _zone(top.table("zone"), n)
     nav_t = top.table("navigation")
     goal_radius = nav_t.get("goal_radius_m", float, 0.5, _positive, "must be positive")
     nav_fields = {k: nav_t.get(k, float) for k in list(nav_t.data) if k != "goal_radius_m"}
@@ -411,6 +461,7 @@ def load(path_or_name: str | Path) -> Scenario:
         ),
         "min_distance_m": expect.get("min_distance_m", float, None, _positive, "must be > 0"),
         "following_converges": expect.get("following_converges", bool, None),
+        "partners_resync": expect.get("partners_resync", bool, None),
         "goals_reached": expect.get(
             "goals_reached", float, None, lambda v: 0 <= v <= 1, "must be a fraction in [0, 1]"
         ),
@@ -440,6 +491,7 @@ def load(path_or_name: str | Path) -> Scenario:
         sync_threshold=sync.get("threshold", float, 0.05, _positive, "must be positive"),
         sync_hold_s=sync.get("hold_s", float, 2.0, _positive, "must be positive"),
         following=following,
+        zone=zone,
         expect=exp,
     )
     for t in (osc, sync, nav_t, top):
@@ -505,6 +557,7 @@ def build(scenario: Scenario) -> Crowd:
     body_styles = list(range(len(styles)))
     # Groups that set their own period or speed get a private copy of their style.
     weights, morphs, groups, positions, headings, goals, moving = [], [], [], [], [], [], []
+    paths: list[np.ndarray | None] = []
     rng = np.random.default_rng(scenario.seed)
     phase0 = []
     start = 0
@@ -532,6 +585,7 @@ def build(scenario: Scenario) -> Crowd:
         positions.append(g.positions)
         goals.append(g.goals)
         moving.append(np.broadcast_to(g.goal_velocity, (n, 2)))
+        paths.append(g.waypoints)
         heading = np.where(
             np.isnan(g.goals[:, 0]), g.heading, bearing(np.nan_to_num(g.goals - g.positions))
         )
@@ -572,6 +626,43 @@ def build(scenario: Scenario) -> Crowd:
             distance_m=np.array([x["distance_m"] for x in f]),
             control=control.pop(),
         )
+    waypoints = None
+    lengths = {len(w) for w in paths if w is not None}
+    if len(lengths) > 1:
+        raise ConfigError(f"{scenario.source}: every group's 'waypoints' must have the same length")
+    if lengths:
+        W = lengths.pop()
+        waypoints = np.concatenate(
+            [
+                np.broadcast_to(w, (len(g.positions), W, 2))
+                if w is not None
+                else np.full((len(g.positions), W, 2), np.nan)
+                for w, g in zip(paths, scenario.groups, strict=True)
+            ]
+        )
+        walking = ~np.isnan(waypoints[:, 0, 0])
+        first = waypoints[walking, 0] - np.concatenate(positions)[walking]
+        headings = [np.where(walking, 0.0, np.concatenate(headings))]
+        headings[0][walking] = bearing(first)
+    zone = None
+    z = scenario.zone
+    if z is not None:
+        spread = rng.uniform(-1, 1, scenario.n) * z["outside_frequency_spread"]
+        beat = None
+        if z["drive_period_s"] is not None:
+            beat = PeriodicDrive(
+                2 * np.pi / z["drive_period_s"],
+                form="hopf" if scenario.oscillator == "hopf" else "velocity",
+                amplitude=1.0 if scenario.oscillator == "hopf" else 2 * np.sqrt(scenario.vdp["a"]),
+            )
+        zone = ZoneCoupling(
+            rect=z["rect"],
+            adjacency=couples_adjacency(z["partners"], scenario.n),
+            k=z["k"],
+            alpha=z["alpha"],
+            drive=beat,
+            outside_scale=z["outside_frequency_scale"] * (1.0 + spread),
+        )
     c = scenario.coupling
     drive = None
     if c is not None and c["drive_period_s"] is not None:
@@ -606,6 +697,9 @@ def build(scenario: Scenario) -> Crowd:
         goal_velocity=np.concatenate(moving) if np.any(np.concatenate(moving)) else None,
         following=following,
         body_styles=None if body is None else np.array(body_styles),
+        waypoints=waypoints,
+        zone=zone,
+        partners=None if z is None else z["partners"],
     )
 
 
@@ -637,9 +731,13 @@ def metrics(scenario: Scenario, crowd: Crowd) -> dict:
     t_sync = (
         sync_time(r, crowd.dt, scenario.sync_threshold, scenario.sync_hold_s) if len(r) else None
     )
-    has_goal = ~np.isnan(crowd.navigator.goals[:, 0])
+    has_goal = ~np.isnan(crowd.navigator.goals[:, 0]) & ~crowd.navigator.passing
     c = scenario.coupling
     report = None
+    if scenario.zone is not None:
+        z = scenario.zone
+        a = couples_adjacency(z["partners"], scenario.n)
+        report = analyse(a, k=z["k"], alpha=z["alpha"] if z["drive_period_s"] else 0.0)
     if c is not None:
         topology = c["topology"] if c["name"] == "custom" else c["name"]
         report = analyse(
@@ -670,6 +768,8 @@ def metrics(scenario: Scenario, crowd: Crowd) -> dict:
         "contraction": None if report is None else report.as_dict(),
         "contraction_bound_holds": bool(report is not None and report.holds),
     }
+    if crowd.partners is not None:
+        out.update(partner_metrics(crowd))
     if crowd.following is not None:
         out["following_gap_m"] = crowd.gap.tolist()
         out["following_contracting"] = np.atleast_1d(crowd.following.coupling.contracting).tolist()
@@ -677,6 +777,47 @@ def metrics(scenario: Scenario, crowd: Crowd) -> dict:
     out["expect"] = {k: v for k, v in scenario.expect.items() if v is not None}
     out["agrees"] = agreement(out, scenario.expect)
     return out
+
+
+#: Partners count as in step when their phases differ by less than this, radians.
+PARTNER_SYNC_RAD = 0.1
+
+
+def partner_metrics(crowd: Crowd) -> dict:
+    """Re-synchronisation of partners on entering the zone (the folk dance's corridor).
+
+    For every entry of a partner pair into the zone after t = 0 (both inside), the
+    time until their phase difference falls below :data:`PARTNER_SYNC_RAD`, if that
+    happens before one of them leaves.
+
+    Returns
+    -------
+    dict
+        ``partner_entries``, ``partner_phase_at_entry_rad`` (mean difference at entry),
+        ``partner_resynced_fraction``, ``partner_resync_s_median`` (None if none).
+    """
+    diff = np.asarray(crowd.partner_phase)  # (F, P)
+    inside = np.asarray(crowd.partner_inside)
+    at_entry, times, resynced = [], [], 0
+    for p in range(diff.shape[1]):
+        entries = np.flatnonzero(inside[1:, p] & ~inside[:-1, p]) + 1
+        for e in entries:
+            stay = np.flatnonzero(~inside[e:, p])
+            end = e + (stay[0] if len(stay) else len(inside) - e)
+            if end == len(inside):
+                continue  # still inside when the run ended: not judged
+            at_entry.append(diff[e, p])
+            ok = np.flatnonzero(diff[e:end, p] < PARTNER_SYNC_RAD)
+            if len(ok):
+                resynced += 1
+                times.append(ok[0] * crowd.dt)
+    n = len(at_entry)
+    return {
+        "partner_entries": n,
+        "partner_phase_at_entry_rad": float(np.mean(at_entry)) if n else None,
+        "partner_resynced_fraction": resynced / n if n else None,
+        "partner_resync_s_median": float(np.median(times)) if times else None,
+    }
 
 
 def agreement(result: dict, expect: dict) -> dict:
@@ -692,6 +833,9 @@ def agreement(result: dict, expect: dict) -> dict:
     if expect.get("goals_reached") is not None:
         g = result["goals_reached"]
         checks["goals_reached"] = g is not None and g >= expect["goals_reached"]
+    if expect.get("partners_resync") is not None:
+        f = result.get("partner_resynced_fraction")
+        checks["partners_resync"] = (f is not None and f >= 0.9) == expect["partners_resync"]
     if expect.get("following_converges") is not None:
         checks["following_converges"] = (
             result.get("following_converged") == expect["following_converges"]

@@ -154,6 +154,26 @@ def test_soldiers_fall_into_formation_and_lock_step():
     assert result["min_distance_m"] >= 0.5
 
 
+def test_couples_adjacency_links_partners_and_neighbouring_couples():
+    a = sc.couples_adjacency(np.array([[0, 3], [1, 4], [2, 5]]), 6)
+    assert np.array_equal(a, a.T) and np.all(np.diag(a) == 0)
+    assert a[0, 3] == 1 and a[0, 1] == 1 and a[0, 4] == 1 and a[3, 1] == 1
+    assert a[0, 2] == 0 and a[0, 5] == 0  # couples two apart are not linked
+
+
+def test_folk_dance_partners_fall_out_of_step_outside_and_resync_at_the_entrance():
+    crowd, _, result = sc.run(sc.load("folk-dance"), duration_s=70.0)
+    assert result["partner_entries"] >= 4
+    assert result["partner_phase_at_entry_rad"] > 0.5  # drifted apart outside
+    assert result["partner_resynced_fraction"] >= 0.9
+    assert result["partner_resync_s_median"] < 3.0
+    assert result["contraction_bound_holds"] and result["min_distance_m"] >= 0.5
+    inside = crowd.zone.inside(crowd.positions)
+    graph = crowd.zone.graph(inside)
+    outside = np.flatnonzero(~inside)
+    assert np.all(graph.adjacency_[outside] == 0) and not graph.leader_mask_[outside].any()
+
+
 def test_simulate_writes_npz_and_json(tmp_path, capsys):
     out = tmp_path / "run.npz"
     rc = main(["simulate", "thesis-7-leader-fulfils", "-o", str(out), "--duration", "2"])
