@@ -1,11 +1,41 @@
 """Crowd scenarios as TOML files, validated on load (thesis 5.2, 6; DESIGN.md 6).
 
-A scenario names its groups of avatars (layout, style, speed, goals, style change
-near other groups), the coupling of their first oscillators (topology or adjacency,
-k, alpha, leader avatar or periodic drive, switching schedule), frequency
-perturbations, navigation constants, columns, and what the theory predicts
-(``[expect]``). Shipped scenarios live in ``synergy_core/scenarios/*.toml``;
-:func:`available` lists them. Every error names the file and the key.
+A scenario names its groups of avatars, the couplings of their first oscillators,
+perturbations, navigation constants, columns, and what the theory predicts.
+Shipped scenarios live in ``synergy_core/scenarios/*.toml`` (:func:`available`).
+Every error names the file and the key. Keys (units in the names; defaults in
+brackets):
+
+* top level: ``name``, ``description``, ``duration_s``, ``fps`` [60],
+  ``record_fps`` [fps], ``seed`` [0], ``body`` ["walk-take:test": the gait cycles
+  of a dataset clip give joint angles; "none": roots, headings and phases only].
+* ``[oscillator]``: ``kind`` ["hopf" | "vdp"], ``zeta``, ``a`` [1, 1] (Van der Pol).
+* ``[[group]]``: ``name``; ``layout`` ["line" abreast | "grid" | "explicit"] with
+  ``n``, ``spacing_m`` [1.5], ``columns``, ``stagger`` (grid), ``origin`` [x, z]
+  or ``positions`` (explicit); ``heading_deg`` [0 = +x]; ``jitter_m`` [0];
+  ``style`` ["straight"]; ``speed_m_s`` and ``period_s`` [the style's];
+  ``phase`` ["random" | "equal"]; ``goal`` ["none" | "ahead" with
+  ``goal_distance_m`` | "offset" with ``goal_offset`` | "explicit" with ``goals``];
+  ``goal_velocity`` [0, 0] m/s (moving goals); ``waypoints`` (a cyclic path);
+  ``near_style``, ``near_distance_m`` [4], ``near_gamma`` [2] (style change near
+  avatars of other groups, 5.6).
+* ``[coupling]``: ``topology`` (all-to-all, chain, ring, star) or ``adjacency``,
+  ``k``, ``alpha`` [0], ``leader`` (avatar) or ``drive_period_s`` (a beat),
+  ``members`` [all but the leader], ``schedule`` [[t_on, t_off], ...].
+* ``[zone]``: couplings only inside ``rect`` [x_min, x_max, z_min, z_max] between
+  ``partners`` [[a, b], ...] and neighbouring couples (:func:`couples_adjacency`),
+  ``k``, ``alpha``, ``drive_period_s``, ``outside_frequency_scale``,
+  ``outside_frequency_spread``.
+* ``[[perturbation]]``: ``avatar``, ``t_on``, ``t_off``, ``frequency_scale``.
+* ``[[following]]``: ``follower``, ``leader`` (avatar or "goal"), ``m`` (rad/s per
+  m), ``xi`` ["sigmoid" | "linear"], ``d_sat`` [0.5], ``distance_m`` [0],
+  ``control`` ["frequency" | "stride"].
+* ``[navigation]``: any :class:`~synergy_core.navigation.NavigationParams` field,
+  ``goal_radius_m`` [0.5]. ``[columns]``: ``centres``, ``radius_m`` [0.4].
+* ``[sync]``: ``threshold`` [0.05] on the angular dispersion R, ``hold_s`` [2].
+* ``[expect]``: ``synchronized`` with ``synchronized_within_s``,
+  ``min_distance_m``, ``goals_reached``, ``following_converges``,
+  ``partners_resync``; :func:`agreement` checks the run against them.
 
 Running a scenario (:func:`run`) gives a :class:`synergy_core.crowd.CrowdRecord`
 and the metrics of :func:`metrics`; :func:`save` writes ``run.npz`` (what the
@@ -721,9 +751,10 @@ def sync_time(dispersion: np.ndarray, dt: float, threshold: float, hold_s: float
 def metrics(scenario: Scenario, crowd: Crowd) -> dict:
     """Outcome of a finished run (the ``run.json`` contents).
 
-    Keys: synchronized, sync_time_s (None if never), final_dispersion, min_distance_m,
-    min_column_gap_m, goals_reached (fraction of avatars with a goal; None without
-    goals), contraction (the report of :func:`synergy_core.contraction.analyse`),
+    Keys: synchronized, sync_time_s (None if never), final_dispersion, min_distance_m
+    (over the steps), min_column_gap_m, goals_reached (fraction of the avatars with a
+    fixed goal that reached it; None without such goals; waypoints and moving goals
+    do not count), contraction (the report of :func:`synergy_core.contraction.analyse`),
     contraction_bound_holds, expect and agrees (the measured outcome against the
     scenario's stated prediction).
     """
@@ -732,6 +763,8 @@ def metrics(scenario: Scenario, crowd: Crowd) -> dict:
         sync_time(r, crowd.dt, scenario.sync_threshold, scenario.sync_hold_s) if len(r) else None
     )
     has_goal = ~np.isnan(crowd.navigator.goals[:, 0]) & ~crowd.navigator.passing
+    if crowd.goal_velocity is not None:  # moving goals (formation slots) are not arrivals
+        has_goal &= ~np.any(crowd.goal_velocity != 0, axis=1)
     c = scenario.coupling
     report = None
     if scenario.zone is not None:
