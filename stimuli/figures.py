@@ -140,25 +140,51 @@ class Figures:
         pos = (1.0 - frac) * self.positions[i0] + frac * self.positions[i1]
         return Figures(pos, self.parents, self.names, fps)
 
-    def repeated(self, n_frames: int) -> Figures:
-        """Loop a periodic clip to ``n_frames`` frames (or trim it).
+    def period_frames(self) -> int:
+        """Frames per cycle of a cyclic clip: F, or F - 1 when the last frame repeats the
+        first (the rule of :mod:`synergy_core.gait`, on root-relative joint positions)."""
+        rel = self.positions - self.positions[:, :, :1]
+        steps = np.abs(np.diff(rel, axis=0)).max(axis=(2, 3))  # (F - 1, N)
+        closing = np.abs(rel[-1] - rel[0]).max(axis=(1, 2))
+        repeats = np.all(closing < 0.5 * np.median(steps, axis=0))
+        return self.n_frames - 1 if repeats else self.n_frames
 
-        Each repetition continues from where the previous one ended: it is shifted in
-        the floor plane by the clip's root displacement per period, so a single gait
-        cycle becomes continuous walking. The last frame of the clip is taken to be
-        the first frame of the next cycle.
+    def repeated(self, n_frames: int) -> Figures:
+        """Loop a cyclic clip (one gait cycle) to ``n_frames`` frames, or trim it.
+
+        Each repetition continues where the previous one ended: it is turned about the
+        vertical by the clip's change of heading per cycle (from the line through the
+        hips) and moved by its root displacement per cycle, so a straight or a turning
+        cycle becomes continuous straight or circular walking.
         """
         F = self.n_frames
         if n_frames <= F:
             return Figures(self.positions[:n_frames], self.parents, self.names, self.fps)
-        period = F - 1
-        if period < 1:
-            raise DataFormatError("a one-frame clip cannot be looped")
-        step = self.positions[-1, :, 0, :] - self.positions[0, :, 0, :]  # (N, 3)
+        if F < 3:
+            raise DataFormatError(f"a clip of {F} frames cannot be looped")
+        from synergy_core.anatomy import require_joints
+
+        hips = require_joints(
+            self.skeleton(), {"left": ("hip", "left"), "right": ("hip", "right")}, "looping"
+        )
+        period = self.period_frames()
+        scale = period / (F - 1)  # the clip's last frame is (F - 1) / period of a cycle
+        root0 = self.positions[0, :, 0]  # (N, 3)
+        step = (self.positions[-1, :, 0] - root0) * scale
         step[:, 1] = 0.0
-        t = np.arange(n_frames)
-        cycle, k = np.divmod(t, period)
-        pos = self.positions[k] + cycle[:, None, None, None] * step[None, :, None, :]
+        across = self.positions[:, :, hips["left"]] - self.positions[:, :, hips["right"]]
+        yaw = np.arctan2(across[..., 0], across[..., 2])  # (F, N), about +y
+        turn = np.angle(np.exp(1j * (yaw[-1] - yaw[0]))) * scale  # (N,) per cycle
+        n_cycles = -(-n_frames // period)
+        angle = np.arange(n_cycles)[:, None] * turn[None]  # (C, N)
+        c, s = np.cos(angle), np.sin(angle)
+        R = np.zeros(angle.shape + (3, 3))
+        R[..., 0, 0], R[..., 0, 2], R[..., 1, 1], R[..., 2, 0], R[..., 2, 2] = c, s, 1.0, -s, c
+        moves = np.einsum("cnij,nj->cni", R, step)
+        origin = root0 + np.concatenate([np.zeros((1,) + step.shape), np.cumsum(moves, 0)[:-1]])
+        cycle, k = np.divmod(np.arange(n_frames), period)
+        local = self.positions[k] - root0[None, :, None, :]  # (T, N, J, 3)
+        pos = np.einsum("tnij,tnkj->tnki", R[cycle], local) + origin[cycle][:, :, None, :]
         return Figures(pos, self.parents, self.names, self.fps)
 
 

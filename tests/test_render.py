@@ -120,3 +120,22 @@ def test_backend_is_chosen_and_cannot_switch():
     else:
         with pytest.raises(BackendError, match="already imported"):
             select_platform(other)
+
+
+@pytest.mark.parametrize("clip", ["walker/0walk_forward", "walker/turn_left0", "humanoid3d_run"])
+def test_looped_cycles_join_without_jumps(clip):
+    fig = load_figures(f"deepmimic:{clip}")
+    P = fig.period_frames()
+    looped = fig.repeated(6 * P + 1)
+    assert looped.n_frames == 6 * P + 1
+    np.testing.assert_allclose(looped.positions[:P], fig.positions[:P], atol=1e-12)
+    step = np.abs(np.diff(looped.positions[:, 0], axis=0)).max(axis=(1, 2))
+    inside = np.abs(np.diff(fig.positions[:, 0], axis=0)).max()
+    assert step[P - 1 :: P].max() <= 1.5 * inside  # the joins are ordinary frame steps
+    # every cycle is the first one moved rigidly: equal chords, equal turns between them
+    starts = looped.positions[::P, 0, 0][:, [0, 2]]
+    chords = np.diff(starts, axis=0)
+    np.testing.assert_allclose(np.linalg.norm(chords, axis=1), np.linalg.norm(chords[0]), rtol=1e-9)
+    turns = np.diff(np.unwrap(np.arctan2(chords[:, 1], chords[:, 0])))
+    np.testing.assert_allclose(turns, turns[0], atol=1e-9)
+    assert (abs(turns[0]) > 0.3) == ("turn" in clip)  # a turning cycle walks a circle
