@@ -131,7 +131,7 @@ class OnlineGenerator:
         self._one_shot_shift = np.zeros((N, D, n_o))
         self._one_shot_rest = np.zeros((N, D, n_o))  # f_o at rest, subtracted: no jump
         self.planter = FootPlanter(self.skeleton, N, positions, headings)
-        self._kinematics = HeadingFrameKinematics(self.skeleton)
+        self._kinematics = HeadingFrameKinematics(self.skeleton, self._dof_flat)
         self.angles = np.zeros((N, len(model.dof_labels)))
 
     # -- set-up helpers -----------------------------------------------------------------
@@ -412,11 +412,7 @@ class OnlineGenerator:
 
     def positions(self, angles: np.ndarray) -> np.ndarray:
         """Forward kinematics in the heading frame, then foot-planted propagation."""
-        N, J = self.n_avatars, self.skeleton.n_joints
-        rv = np.zeros((N, J * 3))
-        rv[:, self._dof_flat] = angles
-        local = self._kinematics.positions(rv.reshape(N, J, 3))
-        return self.planter.step(local)
+        return self.planter.step(self._kinematics.positions_from_dofs(angles))
 
     @property
     def root_positions(self) -> np.ndarray:
@@ -438,13 +434,17 @@ def rotvec_matrices(v: np.ndarray) -> np.ndarray:
     small rotations of a crowd; equal to :func:`synergy_core.rotations.rotvec_to_matrix`
     to rounding.
     """
-    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    return _rodrigues(v[..., 0], v[..., 1], v[..., 2])
+
+
+def _rodrigues(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """:func:`rotvec_matrices` from the three components, each of shape (...)."""
     t2 = x * x + y * y + z * z
     small = t2 < 1e-8
     t = np.sqrt(np.where(small, 1.0, t2))
     a = np.where(small, 1.0 - t2 / 6.0, np.sin(t) / t)
     b = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(t)) / (t * t))
-    out = np.empty(v.shape[:-1] + (3, 3))
+    out = np.empty(x.shape + (3, 3))
     d = 1.0 - b * t2
     bx, by, bz = b * x, b * y, b * z
     ax, ay, az = a * x, a * y, a * z
@@ -470,21 +470,34 @@ class HeadingFrameKinematics:
     no world rotation.
     """
 
-    def __init__(self, skeleton):
+    def __init__(self, skeleton, dof_flat: np.ndarray | None = None):
         self.skeleton = skeleton
         self.rotating = skeleton.rotating
         has_child = np.zeros(skeleton.n_joints, bool)
         has_child[skeleton.parents[1:]] = True
         self._needs_global = has_child
+        self._row = np.full(skeleton.n_joints, -1)
+        self._row[self.rotating] = np.arange(len(self.rotating))
+        if dof_flat is not None:  # DOF d -> (axis, row of its joint among rotating joints)
+            joint, axis = np.divmod(np.asarray(dof_flat), 3)
+            self._dof_axis, self._dof_row = axis, self._row[joint]
 
     def positions(self, angles: np.ndarray) -> np.ndarray:
         """Joint positions (N, J, 3), metres, from rotation vectors (N, J, 3)."""
+        a = np.ascontiguousarray(np.moveaxis(angles[:, self.rotating], (0, 1, 2), (2, 1, 0)))
+        return self._chain(_rodrigues(a[0], a[1], a[2]))
+
+    def positions_from_dofs(self, dofs: np.ndarray) -> np.ndarray:
+        """Joint positions (N, J, 3) from DOF angles (N, D) (``dof_flat`` given)."""
+        comp = np.zeros((3, len(self.rotating), dofs.shape[0]))
+        comp[self._dof_axis, self._dof_row] = dofs.T
+        return self._chain(_rodrigues(comp[0], comp[1], comp[2]))
+
+    def _chain(self, local: np.ndarray) -> np.ndarray:
+        """Positions (N, J, 3) from local rotations of the rotating joints (J_rot, N, 3, 3)."""
         sk = self.skeleton
-        N, J = angles.shape[0], sk.n_joints
+        J, N, row = sk.n_joints, local.shape[1], self._row
         # joint-major layout: every per-joint slice is contiguous
-        local = rotvec_matrices(np.ascontiguousarray(angles[:, self.rotating].swapaxes(0, 1)))
-        row = np.full(J, -1)
-        row[self.rotating] = np.arange(len(self.rotating))
         glob: list[np.ndarray | None] = [None] * J
         pos = np.empty((J, N, 3))
         glob[0] = local[row[0]]

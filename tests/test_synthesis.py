@@ -262,3 +262,15 @@ def test_synthesize_command_writes_bvh_csv_report_and_table(model, tmp_path):
     assert "online PCA-driven oscillators" in set(rows["model"])
     # a folder with no model of the asked method is a clear error
     assert main([*argv, "--method", "ica"]) == 2
+
+
+def test_bench_synth_json_contract(model, tmp_path, capsys):
+    model.save(tmp_path / "anechoic")
+    argv = ["bench", "synth", "--model", str(tmp_path / "anechoic"), "--avatars", "1,8"]
+    assert main([*argv, "--steps", "2", "--repeats", "1", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert set(report["steps_per_second"]) == {"1", "8"}
+    assert all(v > 0 for v in report["steps_per_second"].values())
+    n = report["realtime_avatars_120hz"]
+    assert isinstance(n, int) and n >= 8  # 8 avatars are far below one step per 1/120 s
+    assert "forward kinematics" in report["breakdown_ms_at_realtime_count"]

@@ -1,17 +1,21 @@
 """``synergy bench synth``: real-time synthesis speed (angles + FK + propagation).
 
-For each avatar count the generator steps all avatars ``--steps`` times, ``--repeats``
-times; the median time per step gives steps per second. An avatar count runs in
-real time at 120 Hz when one step takes at most 1/120 s. After the listed counts a
-bisection between the largest real-time count and the next one finds the largest
-real-time count. Everything runs on one core (BLAS and OpenMP pools limited to one
-thread). A breakdown of one step into its stages shows where the time goes.
+For each avatar count the generator steps all avatars ``--steps`` times,
+``--repeats`` times; the median time per step gives steps per second. Time is the
+CPU time of the synthesis thread (what one core spends), so that other processes
+on a shared machine do not count; wall-clock rates and the load average are
+reported beside it. An avatar count runs in real time at 120 Hz when one step takes
+at most 1/120 s. After the listed counts a bisection between the largest real-time
+count and the next one finds the largest real-time count. Everything runs on one
+core (BLAS and OpenMP pools limited to one thread). A breakdown of one step into
+its stages shows where the time goes.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 
 import numpy as np
@@ -35,7 +39,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_run)
 
 
-def _median_step_s(model, mapping, n: int, steps: int, repeats: int) -> float:
+def _median_step_s(model, mapping, n: int, steps: int, repeats: int) -> tuple[float, float]:
+    """Median seconds per step of n avatars: (CPU time of this thread, wall clock)."""
     from synergy_core.synthesis import OnlineGenerator
 
     rng = np.random.default_rng(0)
@@ -44,24 +49,31 @@ def _median_step_s(model, mapping, n: int, steps: int, repeats: int) -> float:
     )
     for _ in range(3):
         gen.step()
-    times = []
+    cpu, wall = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        c0, w0 = time.thread_time(), time.perf_counter()
         for _ in range(steps):
             gen.step()
-        times.append((time.perf_counter() - t0) / steps)
-    return float(np.median(times))
+        cpu.append((time.thread_time() - c0) / steps)
+        wall.append((time.perf_counter() - w0) / steps)
+    return float(np.median(cpu)), float(np.median(wall))
 
 
 def stage_breakdown(model, mapping, n: int, steps: int) -> dict[str, float]:
-    """Median milliseconds per step of each stage for n avatars."""
+    """Median milliseconds per step of each stage for n avatars, and of the whole step.
+
+    Each stage is timed alone, repeatedly, so its data stay in cache; the entry
+    ``"rest (glue, cache misses)"`` is the whole step minus the stages.
+    """
     from synergy_core.integrate import rk4_step
     from synergy_core.primitives import van_der_pol
     from synergy_core.synthesis import OnlineGenerator
 
-    gen = OnlineGenerator(model, n, model.styles[0], 1.0 / RATE_HZ, mapping=mapping)
+    rng = np.random.default_rng(0)
+    gen = OnlineGenerator(
+        model, n, model.styles[0], 1.0 / RATE_HZ, mapping=mapping, phase=rng.uniform(size=n)
+    )
     gen.step()
-    N, J = n, gen.skeleton.n_joints
     omega = gen.omega0[:, None]
     zeta = mapping.zeta_ratio * omega
 
@@ -69,9 +81,7 @@ def stage_breakdown(model, mapping, n: int, steps: int) -> dict[str, float]:
         gen.osc = rk4_step(van_der_pol, gen.osc, gen.dt, zeta, mapping.a, omega, gen.k, None)
 
     def kinematics():
-        rv = np.zeros((N, J * 3))
-        rv[:, gen._dof_flat] = gen.angles
-        return gen._kinematics.positions(rv.reshape(N, J, 3))
+        return gen._kinematics.positions_from_dofs(gen.angles)
 
     local = kinematics()
     stages = {
@@ -79,15 +89,18 @@ def stage_breakdown(model, mapping, n: int, steps: int) -> dict[str, float]:
         "mapping + mixture (angles)": gen.joint_angles,
         "forward kinematics": kinematics,
         "propagation": lambda: gen.planter.step(local),
+        "whole step": gen.step,
     }
     out = {}
     for name, fn in stages.items():
         times = []
         for _ in range(steps):
-            t0 = time.perf_counter()
+            t0 = time.thread_time()
             fn()
-            times.append(time.perf_counter() - t0)
+            times.append(time.thread_time() - t0)
         out[name] = 1e3 * float(np.median(times))
+    parts = sum(v for k, v in out.items() if k != "whole step")
+    out["rest (glue, cache misses)"] = out["whole step"] - parts
     return out
 
 
@@ -107,24 +120,28 @@ def _run(args) -> int:
         raise SynergyError("--avatars needs positive counts")
     model = load_model(args.model)
     mapping = SynergyMapping().fit(model.sources, model.periodic)
+    load_before = os.getloadavg()[0]
     with threadpool_limits(1):
-        result = {}
+        cpu, wall = {}, {}
         for n in counts:
-            dt = _median_step_s(model, mapping, n, args.steps, args.repeats)
-            result[n] = dt
+            cpu[n], wall[n] = _median_step_s(model, mapping, n, args.steps, args.repeats)
             if not args.json:
                 print(
-                    f"{n:6d} avatars: {1 / dt:9.1f} steps/s, {n / dt:11.0f} avatar-steps/s, "
-                    f"real time at {RATE_HZ:g} Hz: {'yes' if dt <= 1 / RATE_HZ else 'no'}"
+                    f"{n:6d} avatars: {1 / cpu[n]:9.1f} steps/s ({1 / wall[n]:9.1f} wall), "
+                    f"{n / cpu[n]:11.0f} avatar-steps/s, real time at {RATE_HZ:g} Hz: "
+                    f"{'yes' if cpu[n] <= 1 / RATE_HZ else 'no'}"
                 )
-        realtime = _largest_realtime(model, mapping, result, args)
+        realtime = _largest_realtime(model, mapping, cpu, args)
         breakdown = stage_breakdown(model, mapping, max(realtime, 1), args.steps * args.repeats)
     report = {
         "rate_hz": RATE_HZ,
-        "steps_per_second": {str(n): 1.0 / dt for n, dt in result.items()},
-        "avatar_steps_per_second": {str(n): n / dt for n, dt in result.items()},
+        "clock": "CPU time of the synthesis thread (one core)",
+        "steps_per_second": {str(n): 1.0 / dt for n, dt in cpu.items()},
+        "avatar_steps_per_second": {str(n): n / dt for n, dt in cpu.items()},
+        "wall_steps_per_second": {str(n): 1.0 / dt for n, dt in wall.items()},
         "realtime_avatars_120hz": realtime,
         "breakdown_ms_at_realtime_count": breakdown,
+        "load_average_1min": [load_before, os.getloadavg()[0]],
         "repeats": args.repeats,
         "steps": args.steps,
         "model_dofs": len(model.dof_labels),
@@ -135,9 +152,10 @@ def _run(args) -> int:
         print(json.dumps(report))
     else:
         print(f"largest number of avatars in real time at {RATE_HZ:g} Hz on one core: {realtime}")
-        print(f"where the time goes at {realtime} avatars (ms per step):")
+        print(f"where the time goes at {realtime} avatars (ms per step, CPU):")
         for name, ms in breakdown.items():
             print(f"  {name:28s} {ms:7.3f}")
+        print(f"load average (1 min) before/after: {load_before:.2f} / {os.getloadavg()[0]:.2f}")
     return 0
 
 
@@ -149,11 +167,11 @@ def _largest_realtime(model, mapping, result: dict[int, float], args) -> int:
     hi = min(above) if above else None
     if hi is None:  # every count is real time: grow until one is not
         hi = max(lo, 1) * 2
-        while _median_step_s(model, mapping, hi, args.steps, args.repeats) <= budget:
+        while _median_step_s(model, mapping, hi, args.steps, args.repeats)[0] <= budget:
             lo, hi = hi, hi * 2
     while hi - lo > max(1, lo // 50):  # to 2 %
         mid = (lo + hi) // 2
-        if _median_step_s(model, mapping, mid, args.steps, args.repeats) <= budget:
+        if _median_step_s(model, mapping, mid, args.steps, args.repeats)[0] <= budget:
             lo = mid
         else:
             hi = mid
