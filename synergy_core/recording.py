@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +12,6 @@ from synergy_core.errors import SynergyError
 from synergy_core.gait import angles_to_motion
 from synergy_core.io.bvh import write_bvh
 from synergy_core.motion import Motion
-from synergy_core.skeleton import Skeleton
 
 
 class Recording:
@@ -105,42 +103,10 @@ def write_angles_csv(
         frame.to_csv(tmp, index=False, float_format="%.9g")
 
 
-def depth_first(motion: Motion) -> Motion:
-    """The same motion with its joints in depth-first (BVH hierarchy) order.
-
-    A BVH file lists joints depth-first and its frame lines follow that order;
-    rigs built elsewhere (e.g. the DeepMimic humanoid: the arms come after the legs
-    although they hang off the chest) are reordered before writing.
-    """
-    sk = motion.skeleton
-    order: list[int] = []
-    stack = [0]
-    while stack:
-        j = stack.pop()
-        order.append(j)
-        stack.extend(reversed(sk.children(j).tolist()))
-    if order == list(range(sk.n_joints)):
-        return motion
-    new_index = np.empty(sk.n_joints, dtype=np.intp)
-    new_index[order] = np.arange(sk.n_joints)
-    parents = np.array([-1 if sk.parents[j] < 0 else new_index[sk.parents[j]] for j in order])
-    skeleton = Skeleton(
-        names=tuple(sk.names[j] for j in order),
-        parents=parents,
-        offsets=sk.offsets[order],
-        end_site=sk.end_site[order],
-        channels=tuple(sk.channels[j] for j in order),
-    )
-    lt = None if motion.local_translations is None else motion.local_translations[:, order]
-    return replace(
-        motion, skeleton=skeleton, rotations=motion.rotations[:, order], local_translations=lt
-    )
-
-
 def export(recording: Recording, bvh_path: str | Path, csv_path: str | Path, k: int = 0) -> Motion:
     """Write avatar k of a recording as BVH (``synergy_core.io.bvh``) and angle CSV."""
     motion = recording.motion(k, name=Path(bvh_path).stem)
-    write_bvh(depth_first(motion), bvh_path)
+    write_bvh(motion, bvh_path)
     labels = list(recording.generator.model.dof_labels)
     write_angles_csv(csv_path, recording.times, recording.angles[:, k], labels)
     return motion
