@@ -12,6 +12,13 @@ from synergy_core.errors import SynergyError
 from synergy_core.io.bvh import read_bvh
 from synergy_core.kinematics import forward_kinematics
 from synergy_core.mapping import SynergyMapping
+from synergy_core.morphing import (
+    StyleSchedule,
+    blend_styles,
+    distance_eta,
+    smoothstep,
+    turning_eta,
+)
 from synergy_core.reconstruction import (
     align_phase,
     online_cycle,
@@ -274,3 +281,25 @@ def test_bench_synth_json_contract(model, tmp_path, capsys):
     n = report["realtime_avatars_120hz"]
     assert isinstance(n, int) and n >= 8  # 8 avatars are far below one step per 1/120 s
     assert "forward kinematics" in report["breakdown_ms_at_realtime_count"]
+
+
+def test_style_blending_and_morph_weights(model):
+    a = np.array([0, 0, 0])
+    b = np.array([2, 2, 2])
+    p = blend_styles(model, a, b, np.array([0.0, 0.5, 1.0]))
+    np.testing.assert_allclose(p.means[0], model.means[0])
+    np.testing.assert_allclose(p.weights[2], model.weights[2])
+    np.testing.assert_allclose(p.delays[1], 0.5 * (model.delays[0] + model.delays[2]))
+    # the gait frequency (not the period) is interpolated (5.5)
+    assert p.frequency[1] == pytest.approx(0.5 / model.period_s[0] + 0.5 / model.period_s[2])
+    assert smoothstep(0.5) == 0.5 and smoothstep(-1.0) == 0.0 and smoothstep(2.0) == 1.0
+    assert distance_eta(0.0, 3.0) == pytest.approx(0.5)
+    assert distance_eta(2.0, 3.0) == pytest.approx(1 / (1 + np.exp(-6.0)))
+    np.testing.assert_allclose(turning_eta(np.array([-0.2, 0.5, 2.0]), 1.0), [0.2, 0.5, 1.0])
+    sched = StyleSchedule((0.0, 2.0, 4.0), ("straight", "run", "run"))
+    assert sched.at(1.0) == ("straight", "run", 0.5)
+    assert sched.at(3.0)[:2] == ("run", "run") and sched.at(9.0) == ("run", "run", 0.0)
+    with pytest.raises(SynergyError, match="increase"):
+        StyleSchedule((0.0, 0.0), ("straight", "run"))
+    with pytest.raises(SynergyError, match="max_turn_rate"):
+        turning_eta(1.0, 0.0)
