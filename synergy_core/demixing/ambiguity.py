@@ -6,7 +6,9 @@ makes its delays ambiguous by multiples of T/n. Each delay is replaced by
     tau~_ij = tau_ij - q T/n,  q integer minimising |tau~_ij|                 (5.3)
 
 (so tau~ lies in [-T/2n, T/2n]), with n found from the local maxima of the source's
-circular autocorrelation; the weights are then re-fitted with the delays fixed.
+circular autocorrelation. As the source is only nearly periodic, the delays are then
+re-estimated within [-T/2n, T/2n] (a few passes of DESIGN.md 2 step 2a restricted to
+that interval) and the weights re-fitted jointly with the delays fixed.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from synergy_core.demixing.delays import refit_weights
+from synergy_core.demixing.delays import fit_delay_weight, refit_weights
 from synergy_core.demixing.shifts import shifted_sources
 
 SUBPERIOD_THRESHOLD = 0.5  # autocorrelation peak (fraction of the zero-lag value) that counts
@@ -80,6 +82,7 @@ def remove_delay_ambiguity(
     delays: np.ndarray,
     periodic,
     threshold: float = SUBPERIOD_THRESHOLD,
+    passes: int = 3,
 ) -> AmbiguityCorrection:
     """Map every periodic delay into [-T/2n, T/2n] (eq. 5.3) and re-fit the weights.
 
@@ -92,6 +95,9 @@ def remove_delay_ambiguity(
     periodic : array_like of bool, shape (n,)
     threshold : float
         See :func:`subperiods`.
+    passes : int
+        Coordinate passes that re-estimate the delays within [-T/2n, T/2n] before the
+        joint weight re-fit (0: only the shift by q T/n).
 
     Returns
     -------
@@ -102,5 +108,17 @@ def remove_delay_ambiguity(
     T = sources.shape[1]
     period = T / np.maximum(n_sub, 1)
     corrected = np.where(periodic, delays - period * np.round(delays / period), delays)
+    if passes:
+        weights = refit_weights(Xc, shifted_sources(sources, corrected, periodic))
+        C = weights[:, :, None] * shifted_sources(sources, corrected, periodic)
+        E = Xc - C.sum(axis=1)
+        for _ in range(passes):
+            for j in np.flatnonzero(periodic):
+                R = E + C[:, j]
+                corrected[:, j], w, shifted = fit_delay_weight(
+                    R, sources[j], True, bound=period[j] / 2
+                )
+                C[:, j] = w[:, None] * shifted
+                E = R - C[:, j]
     weights = refit_weights(Xc, shifted_sources(sources, corrected, periodic))
     return AmbiguityCorrection(corrected, weights, n_sub)

@@ -112,7 +112,11 @@ def _parabolic_linear(R, s, tau, centre, left, right, inside, lo, hi, levels=(1.
 
 
 def fit_delay_weight(
-    R: np.ndarray, s: np.ndarray, periodic: bool, max_delay: float | None = None
+    R: np.ndarray,
+    s: np.ndarray,
+    periodic: bool,
+    max_delay: float | None = None,
+    bound: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Best delay and gain of one source in every row of a residual.
 
@@ -126,6 +130,9 @@ def fit_delay_weight(
         Circular shifts (periodic source) or linear shifts with zero padding.
     max_delay : float, optional
         Largest |tau| in samples for a non-periodic source (required then).
+    bound : float, optional
+        Largest |tau| for a periodic source (default: any lag of the period), used
+        to keep delays in [-T/2n, T/2n] after the ambiguity removal (eq. 5.3).
 
     Returns
     -------
@@ -138,6 +145,9 @@ def fit_delay_weight(
     """
     m, T = R.shape
     lags, score = _lag_scores(R, s, periodic, max_delay if max_delay is not None else T / 2)
+    if periodic and bound is not None:
+        wrapped = (lags + T / 2) % T - T / 2
+        score = np.where(np.abs(wrapped) <= bound, score, -np.inf)
     best = np.argmax(score, axis=1)
     rows = np.arange(m)
     centre = score[rows, best]
@@ -152,7 +162,12 @@ def fit_delay_weight(
     tau = lags[best].astype(float)
     if periodic:
         tau, w = _newton_circular(R, s, tau)
-        return (tau + T / 2) % T - T / 2, w, shift(s, tau, True)
+        tau = (tau + T / 2) % T - T / 2
+        if bound is not None and np.any(np.abs(tau) > bound):
+            tau = np.clip(tau, -bound, bound)
+            _, w, shifted = _evaluate(R, s, tau, True)
+            return tau, w, shifted
+        return tau, w, shift(s, tau, True)
     tau = _parabolic_linear(R, s, tau, centre, left, right, inside, lags[0], lags[-1])
     _, w, shifted = _evaluate(R, s, tau, False)
     return tau, w, shifted
