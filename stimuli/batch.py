@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import multiprocessing
+import os
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +23,7 @@ from stimuli.camera import CameraRig, Projection
 from stimuli.design import DISPLAYS, FACTORS, Cell, Design
 from stimuli.figures import Figures, load_figures
 from stimuli.render import Look, render_frames
-from stimuli.video import sha256_of, write_video
+from stimuli.video import FILE_MODE, sha256_of, write_video
 from synergy_core.atomic import atomic_path
 from synergy_core.errors import SynergyError
 
@@ -186,6 +187,7 @@ def write_manifest(out_dir: Path, rows: list[dict]) -> Path:
     path = out_dir / MANIFEST
     with atomic_path(path) as tmp:
         pd.DataFrame(rows, columns=list(COLUMNS)).to_csv(tmp, index=False)
+        os.chmod(tmp, FILE_MODE)
     return path
 
 
