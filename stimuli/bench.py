@@ -25,14 +25,14 @@ import numpy as np
 
 from stimuli.camera import CameraRig
 from stimuli.figures import Figures, load_figures
-from stimuli.puppet import Puppet, _bone_frames
+from stimuli.puppet import Puppet, bone_frames
 from stimuli.render import (
     LIGHT_DIRECTION,
     AvatarRenderer,
     Look,
-    _floor_mesh,
-    _rotation_towards,
     figure_bounds,
+    floor_mesh,
+    rotation_towards,
 )
 
 SIZES = ((640, 480), (1280, 720))
@@ -84,9 +84,9 @@ class NaiveRenderer:
             bg_color=[*self.look.background, 1.0], ambient_light=[self.look.ambient] * 3
         )
         if self.look.floor:
-            scene.add(_floor_mesh(pyrender, self.bounds))
+            scene.add(floor_mesh(pyrender, self.bounds))
         light_pose = np.eye(4)
-        light_pose[:3, :3] = _rotation_towards(LIGHT_DIRECTION)
+        light_pose[:3, :3] = rotation_towards(LIGHT_DIRECTION)
         scene.add(pyrender.DirectionalLight(intensity=self.look.light_intensity), pose=light_pose)
         scene.add(self.projection.pyrender_camera(self.width, self.height), pose=camera_pose)
         return scene
@@ -108,7 +108,7 @@ class NaiveRenderer:
                 c = positions[n, p.bone_child[b]]
                 d = c - a
                 pose = np.eye(4)
-                pose[:3, :3] = _bone_frames(d / np.linalg.norm(d))
+                pose[:3, :3] = bone_frames(d / np.linalg.norm(d))
                 pose[:3, 3] = (a + c) / 2.0
                 mesh = pyrender.Mesh.from_trimesh(self._limbs[b], material=self._materials[n])
                 mesh._bounds = self._limbs[b].bounds  # pyrender's own uses np.infty

@@ -105,7 +105,7 @@ def _capsule_template(n_segments: int) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return vertices, is_top, faces.astype(np.uint32)
 
 
-def _bone_frames(direction: np.ndarray) -> np.ndarray:
+def bone_frames(direction: np.ndarray) -> np.ndarray:
     """Rotations (..., 3, 3) whose third column is the unit ``direction`` (..., 3)."""
     helper = np.zeros_like(direction)
     use_y = np.abs(direction[..., 0]) > 0.9
@@ -190,7 +190,7 @@ class Puppet:
         d = positions[:, self.bone_child, :] - a
         length = np.linalg.norm(d, axis=-1, keepdims=True)
         direction = np.where(length > 1e-9, d / np.maximum(length, 1e-12), [0.0, 1.0, 0.0])
-        R = _bone_frames(direction)  # (N, B, 3, 3)
+        R = bone_frames(direction)  # (N, B, 3, 3)
         normals = np.einsum("nbij,vj->nbvi", R, unit)
         verts = a[:, :, None, :] + self.radii[None, :, None, None] * normals
         verts += is_top[None, None, :, None] * d[:, :, None, :]

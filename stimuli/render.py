@@ -168,9 +168,9 @@ class AvatarRenderer:
         crowd._bounds = np.asarray(bounds, float)
         self._scene.add(crowd)
         if look.floor:
-            self._scene.add(_floor_mesh(pyrender, bounds))
+            self._scene.add(floor_mesh(pyrender, bounds))
         light_pose = np.eye(4)
-        light_pose[:3, :3] = _rotation_towards(LIGHT_DIRECTION)
+        light_pose[:3, :3] = rotation_towards(LIGHT_DIRECTION)
         self._scene.add(pyrender.DirectionalLight(intensity=look.light_intensity), pose=light_pose)
         self._camera_node = self._scene.add(
             projection.pyrender_camera(width, height), pose=np.eye(4)
@@ -314,7 +314,7 @@ def single_sample_framebuffer(renderer, scene) -> None:
     renderer._platform.make_uncurrent()
 
 
-def _rotation_towards(direction: np.ndarray) -> np.ndarray:
+def rotation_towards(direction: np.ndarray) -> np.ndarray:
     """Rotation whose -z axis points along ``direction`` (pyrender lights shine along -z)."""
     back = -direction / np.linalg.norm(direction)
     right = np.cross([0.0, 1.0, 0.0], back)
@@ -322,7 +322,7 @@ def _rotation_towards(direction: np.ndarray) -> np.ndarray:
     return np.stack([right, np.cross(back, right), back], axis=1)
 
 
-def _floor_mesh(pyrender, bounds: np.ndarray, margin_m: float = 25.0):
+def floor_mesh(pyrender, bounds: np.ndarray, margin_m: float = 25.0):
     """A grey floor quad at y = 0 under ``bounds`` (2, 3) plus ``margin_m`` on each side."""
     (x0, _, z0), (x1, _, z1) = bounds[0] - margin_m, bounds[1] + margin_m
     positions = np.array([[x0, 0, z0], [x0, 0, z1], [x1, 0, z1], [x1, 0, z0]], np.float32)
