@@ -352,12 +352,19 @@ class CameraRig:
 
 
 def _low_pass(x: np.ndarray, fps: float, tau_s: float) -> np.ndarray:
-    """Zero-phase first-order low-pass along axis 0 with time constant ``tau_s`` seconds."""
+    """Zero-phase first-order low-pass along axis 0 with time constant ``tau_s`` seconds.
+
+    The straight line from the first to the last sample is taken out before filtering
+    and put back after, so steady walking is followed exactly and only the sway and
+    bounce about it are smoothed (no transients at the clip's ends).
+    """
     if tau_s == 0 or x.shape[0] < 2:
         return x
     from scipy.signal import filtfilt
 
+    s = np.linspace(0.0, 1.0, x.shape[0])[:, None]
+    line = x[:1] + s * (x[-1:] - x[:1])
     alpha = 1.0 - np.exp(-1.0 / (fps * tau_s))
     b, a = [alpha], [1.0, alpha - 1.0]
     padlen = min(3 * max(len(a), len(b)), x.shape[0] - 1)
-    return filtfilt(b, a, x, axis=0, padlen=padlen)
+    return line + filtfilt(b, a, x - line, axis=0, padlen=padlen)

@@ -194,9 +194,12 @@ def test_design_errors_name_the_key(tmp_path, old, new, message):
         load_design(_design(tmp_path, text=DESIGN.replace(old, new)))
 
 
-def test_example_design_loads():
-    design = load_design(Path(batch.__file__).parent / "designs" / "example.toml")
-    assert len(design.cells()) == 2 * 2 * 2 * 5 * 2
+@pytest.mark.parametrize(
+    "name, n_cells", [("example", 2 * 2 * 2 * 5 * 2), ("naturalness", 4 * 2 * 2 * 2 * 3)]
+)
+def test_shipped_designs_load(name, n_cells):
+    design = load_design(Path(batch.__file__).parent / "designs" / f"{name}.toml")
+    assert len(design.cells()) == n_cells
 
 
 MODEL_DESIGN = """

@@ -139,3 +139,13 @@ def test_looped_cycles_join_without_jumps(clip):
     turns = np.diff(np.unwrap(np.arctan2(chords[:, 1], chords[:, 0])))
     np.testing.assert_allclose(turns, turns[0], atol=1e-9)
     assert (abs(turns[0]) > 0.3) == ("turn" in clip)  # a turning cycle walks a circle
+
+
+def test_follow_camera_keeps_a_runner_centred():
+    run = load_figures("deepmimic:humanoid3d_run")
+    run = run.repeated(4 * run.period_frames())  # about 3 s, 7 m
+    rig = CameraRig("follow", viewpoint="side", follow_smoothing_s=0.5)
+    cams = rig.cameras(run.positions, run.fps, W, H)
+    centre = run.positions.mean(axis=2)[:, 0]  # (F, 3)
+    x = np.array([c.project(p)[0] for c, p in zip(cams, centre, strict=True)])
+    assert np.abs(x - W / 2).max() < 0.1 * W
