@@ -26,7 +26,7 @@ Everything is stepped as arrays over all avatars; there is no loop per avatar.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -44,10 +44,12 @@ from synergy_core.navigation import (
     heading_vector,
     neighbour_pairs,
     turn_morph,
+    wrap_angle,
 )
 from synergy_core.primitives import hopf, van_der_pol, van_der_pol_rate
 from synergy_core.rotations import axis_angle_matrix
 from synergy_core.skeleton import Skeleton
+from synergy_core.synthesis import MAX_SPEED_FACTOR
 
 #: Styles used for the turning morph (labels of :func:`synergy_core.gait.label_style`).
 TURN_LEFT, TURN_RIGHT = "turn-left", "turn-right"
@@ -513,6 +515,11 @@ class Crowd:
             rate = omega + 2.0  # eigenvalues of the Hopf Jacobian: |1 - 2 r^2 +- i omega|
         else:
             rate = van_der_pol_rate(self.vdp["zeta"], self.vdp["a"], omega)
+        return rate + self._coupling_rate()
+
+    def _coupling_rate(self) -> float:
+        """``|k| lambda_max(L) + alpha`` of the couplings, 1/s."""
+        rate = 0.0
         for graph in (
             self.coupling,
             None if self.zone is None else self.zone.graph(np.ones(self.n, bool)),
@@ -612,21 +619,34 @@ class Crowd:
 
     def step(self) -> None:
         """Advance every avatar by ``dt``: styles, oscillators, headings, positions."""
+        pairs = self._begin_step()
+        self.state = rk4_step(self._rhs, self.state, self.dt, self.omega, self.coupling_term())
+        self.navigator.step(self.positions, self.velocities, self.dt, 2 * np.pi / self.omega, pairs)
+        self.velocities = self.navigator.velocities(self.positions, self._walking_speed(), pairs)
+        self.positions = self.positions + self.dt * self.velocities
+        self._end_step()
+
+    def _begin_step(self):
+        """Neighbour pairs, the closest distance so far, style weights and frequencies."""
         pairs = neighbour_pairs(self.positions, self.navigator.params.predict_range_m)
         if len(pairs.dist):
             self.min_distance_m = min(self.min_distance_m, float(pairs.dist.min()))
         self.weights = self._style_weights()
         self.omega = self._frequency()
-        self.state = rk4_step(self._rhs, self.state, self.dt, self.omega, self.coupling_term())
+        return pairs
+
+    def _walking_speed(self) -> np.ndarray:
+        """Style speed times the frequency ratio (fixed stride), or the follower's stride."""
         style_omega = 2 * np.pi * (self.weights @ (1.0 / self.period_s))
-        self.navigator.step(self.positions, self.velocities, self.dt, 2 * np.pi / self.omega, pairs)
         speed = (self.weights @ self.speed_m_s) * self.omega / style_omega
         f = self.following
         if f is not None and f.control == "stride":
             stride = f.coupling.omega(self.gap) / f.coupling.omega0
             speed[f.followers] *= np.clip(stride, 0.0, None)
-        self.velocities = self.navigator.velocities(self.positions, speed, pairs)
-        self.positions = self.positions + self.dt * self.velocities
+        return speed
+
+    def _end_step(self) -> None:
+        """Clock, waypoints, moving goals and the per-step measurements."""
         self.t += self.dt
         if self.waypoints is not None:
             passed = self.navigator.passing & self.navigator.reached(self.positions)
@@ -695,6 +715,139 @@ class Crowd:
             positions=rec.get("positions"),
         )
 
+    def oscillator_params(self) -> dict | None:
+        """Van der Pol ``zeta``, ``a``, ``omega0`` of the first oscillators (None for Hopf),
+        for :func:`synergy_core.contraction.analyse`."""
+        if self.oscillator == "hopf":
+            return None
+        return {**self.vdp, "omega0": float(np.median(self.omega))}
+
+    @property
+    def skeleton(self) -> Skeleton | None:
+        """Rig of the recorded joint positions (None without a body)."""
+        return None if self.body is None else self.body.skeleton
+
+    @property
+    def dof_labels(self) -> list[str] | None:
+        """Labels of the recorded joint angles (None without a body)."""
+        return None if self.body is None else list(self.body.dof_labels)
+
     def reached(self) -> np.ndarray:
         """Bool (N,): avatar is at its goal."""
         return self.navigator.reached(self.positions)
+
+
+class GeneratorCrowd(Crowd):
+    """A crowd of online-synthesised walkers (:class:`synergy_core.synthesis.OnlineGenerator`).
+
+    The generator owns each avatar's oscillators (Van der Pol, 4.2) and its body:
+    the mapped synergies give the joint angles (4.6, 4.7) and foot planting moves the
+    root (5.1.2). The crowd couples the first oscillators (the coupling term's
+    acceleration component enters ``generator.step(coupling=...)``, the velocity
+    coupling of 4.9 between avatars), steers by morphing each avatar between the
+    straight and the left or right turning walk in proportion to the turning rate
+    the navigation asks for (DESIGN.md 3), and sets the gait frequency
+    (``set_speed``) from the lane speed control, perturbations and following. The
+    heading and position the navigation sees are the generator's foot-planted ones.
+
+    Parameters
+    ----------
+    generator : OnlineGenerator
+        Built with the avatars' start positions, headings, styles and phases.
+    straight, turn_left, turn_right : str
+        Model styles of the turning morph. The turning rate of the pure turning walk
+        is measured once (:meth:`_calibrate_turning`) and becomes the navigation's
+        ``max_turn_rate``: the rate that gives eta = 1 (DESIGN.md 3).
+    **kwargs
+        As :class:`Crowd` (``style_weights`` over the model's styles, ``period_s``
+        the model's periods); ``body`` is not used.
+    """
+
+    #: Smallest gait-frequency factor: a blocked avatar marks time rather than stopping.
+    MIN_SPEED_FACTOR = 0.2
+
+    def __init__(self, generator, straight: str, turn_left: str, turn_right: str, **kwargs):
+        kwargs.update(oscillator="vdp", body=None, turning=False)
+        super().__init__(**kwargs)
+        self.generator = generator
+        self.turning_styles = (straight, turn_left, turn_right)
+        self.state = generator.phase_state.copy()
+        self.positions = generator.planter.translation[:, [0, 2]].copy()
+        self.navigator.heading = generator.planter.heading.copy()
+        self.navigator.nav_heading = self.navigator.heading.copy()
+        self.angles = generator.angles.copy()
+        self.joint_positions = generator.positions(generator.joint_angles())
+        rate = self._calibrate_turning()
+        self.navigator.params = replace(self.navigator.params, max_turn_rate=rate)
+
+    def _fastest_rate(self) -> float:
+        return self._coupling_rate()  # the generator checks its oscillators' own rate
+
+    def phases(self) -> np.ndarray:
+        """Phases (N,) of the generators' first oscillators, radians."""
+        y, v = self.state[:, 0], self.state[:, 1]
+        return np.arctan2(-v / self.generator.omega0, y)
+
+    def step(self) -> None:
+        """Advance every avatar by ``dt`` through its generator."""
+        gen = self.generator
+        pairs = self._begin_step()
+        self.state = gen.phase_state.copy()
+        coupling = self.coupling_term()[:, 1]
+        self.navigator.step(self.positions, self.velocities, self.dt, 2 * np.pi / self.omega, pairs)
+        eta, left = turn_morph(self.navigator.turn_rate, self.navigator.params.max_turn_rate)
+        straight, turn_left, turn_right = self.turning_styles
+        if left.any():
+            gen.set_morph(straight, turn_left, eta[left], avatars=left)
+        if (~left).any():
+            gen.set_morph(straight, turn_right, eta[~left], avatars=~left)
+        style_omega = 2 * np.pi * (self.weights @ (1.0 / self.period_s))
+        factor = self.navigator.speed_scale(self.positions, pairs) * self.omega / style_omega
+        f = self.following
+        if f is not None and f.control == "stride":
+            factor[f.followers] *= f.coupling.omega(self.gap) / f.coupling.omega0
+        gen.set_speed(np.clip(factor, self.MIN_SPEED_FACTOR, MAX_SPEED_FACTOR))
+        self.angles, self.joint_positions = gen.step(coupling=coupling)
+        new = gen.planter.translation[:, [0, 2]].copy()
+        self.velocities = (new - self.positions) / self.dt
+        self.positions = new
+        self.navigator.heading = wrap_angle(gen.planter.heading)
+        self.state = gen.phase_state.copy()
+        self._end_step()
+
+    def oscillator_params(self) -> dict:
+        omega0 = float(np.median(self.generator.omega0))
+        m = self.generator.mapping
+        return {"zeta": m.zeta_ratio * omega0, "a": m.a, "omega0": omega0}
+
+    def _calibrate_turning(self) -> float:
+        """Turning rate of the full turning walk, rad/s: two gait cycles of the pure
+        left and right turns from the current state, which is then restored."""
+        gen = self.generator
+        saved = gen.state_dict()
+        straight, left, right = self.turning_styles
+        rates = []
+        for style in (left, right):
+            gen.set_morph(straight, style, 1.0)
+            h0 = gen.planter.heading.copy()
+            steps = int(round(2 * float(np.max(self.period_s)) / self.dt))
+            for _ in range(steps):
+                gen.step()
+            rates.append(np.abs(gen.planter.heading - h0).mean() / (steps * self.dt))
+            gen.load_state_dict(saved)
+        gen.set_morph(straight, straight, 0.0)
+        return float(min(rates))
+
+    @property
+    def skeleton(self) -> Skeleton:
+        return self.generator.skeleton
+
+    @property
+    def dof_labels(self) -> list[str]:
+        return list(self.generator.model.dof_labels)
+
+    def frame(self) -> dict[str, np.ndarray]:
+        out = super().frame()
+        out["angles"] = self.angles.astype(np.float32)
+        out["positions"] = self.joint_positions.astype(np.float32)
+        return out

@@ -63,6 +63,7 @@ from synergy_core.crowd import (
     CrowdRecord,
     CycleLibrary,
     Following,
+    GeneratorCrowd,
     Perturbation,
     StyleMorph,
     ZoneCoupling,
@@ -568,9 +569,58 @@ def body_library(spec: str) -> CycleLibrary:
     return CycleLibrary.from_cycle_set(cycle_set(motions))
 
 
+@cache
+def synergy_model(spec: str):
+    """The SynergyModel of ``body = "generator:SPEC"``: a model file, or "quick" for the
+    3-source anechoic model of the DeepMimic walking and turning cycles (cached)."""
+    from synergy_core.cli.synthesize import load_model
+
+    return load_model(None if spec == "quick" else spec)
+
+
+@dataclass(frozen=True)
+class _ModelStyles:
+    """The styles of a SynergyModel in the shape :func:`build` reads from a body."""
+
+    model: object
+
+    @property
+    def styles(self) -> list[str]:
+        return list(self.model.styles)
+
+    @property
+    def period_s(self) -> np.ndarray:
+        return np.asarray(self.model.period_s, dtype=float)
+
+    @property
+    def speed_m_s(self) -> np.ndarray:  # walking speed comes from foot planting
+        return np.ones(len(self.model.styles))
+
+    def style_index(self, name: str, where: str = "style") -> int:
+        if name not in self.model.styles:
+            raise ConfigError(f"{where}: unknown style {name!r}; available: {self.styles}")
+        return self.styles.index(name)
+
+
 def build(scenario: Scenario) -> Crowd:
-    """The :class:`~synergy_core.crowd.Crowd` of a scenario, at time 0."""
-    body = None if scenario.body == "none" else body_library(scenario.body)
+    """The :class:`~synergy_core.crowd.Crowd` of a scenario, at time 0.
+
+    With ``body = "generator:MODEL"`` the avatars are online-synthesised walkers
+    (:class:`~synergy_core.crowd.GeneratorCrowd`); their groups take the model's
+    styles and may not set their own ``speed_m_s`` or ``period_s``.
+    """
+    model = None
+    if scenario.body.startswith("generator:"):
+        model = synergy_model(scenario.body.partition(":")[2])
+        for g in scenario.groups:
+            if g.period_s is not None or g.speed_m_s is not None or g.near_style is not None:
+                raise ConfigError(
+                    f"{scenario.source}: group '{g.name}': speed_m_s, period_s and near_style "
+                    "are not available with a generator body"
+                )
+    body = None if scenario.body == "none" or model is not None else body_library(scenario.body)
+    if model is not None:
+        body = _ModelStyles(model)
     if body is None:
         styles = [_NO_BODY_STYLE]
         for g in scenario.groups:
@@ -674,34 +724,46 @@ def build(scenario: Scenario) -> Crowd:
         first = waypoints[walking, 0] - np.concatenate(positions)[walking]
         headings = [np.where(walking, 0.0, np.concatenate(headings))]
         headings[0][walking] = bearing(first)
+    generator = None
+    vdp_a = None if scenario.oscillator == "hopf" else scenario.vdp["a"]
+    if model is not None:
+        from synergy_core.synthesis import OnlineGenerator
+
+        generator = OnlineGenerator(
+            model,
+            scenario.n,
+            [model.styles[s] for s in np.argmax(style_weights, axis=1)],
+            1.0 / scenario.fps,
+            phase=np.concatenate(phase0) / (2 * np.pi),
+            positions=np.concatenate(positions),
+            headings=np.concatenate(headings),
+        )
+        vdp_a = generator.mapping.a
+
+    def beat(period_s: float) -> PeriodicDrive:
+        """A drive on the limit cycle of the first oscillators (Hopf, or Van der Pol's
+        ``(y, y')`` with amplitude ``2 sqrt(a)``)."""
+        if vdp_a is None:
+            return PeriodicDrive(2 * np.pi / period_s)
+        return PeriodicDrive(2 * np.pi / period_s, amplitude=2 * np.sqrt(vdp_a), form="velocity")
+
     zone = None
     z = scenario.zone
     if z is not None:
         spread = rng.uniform(-1, 1, scenario.n) * z["outside_frequency_spread"]
-        beat = None
-        if z["drive_period_s"] is not None:
-            beat = PeriodicDrive(
-                2 * np.pi / z["drive_period_s"],
-                form="hopf" if scenario.oscillator == "hopf" else "velocity",
-                amplitude=1.0 if scenario.oscillator == "hopf" else 2 * np.sqrt(scenario.vdp["a"]),
-            )
         zone = ZoneCoupling(
             rect=z["rect"],
             adjacency=couples_adjacency(z["partners"], scenario.n),
             k=z["k"],
             alpha=z["alpha"],
-            drive=beat,
+            drive=None if z["drive_period_s"] is None else beat(z["drive_period_s"]),
             outside_scale=z["outside_frequency_scale"] * (1.0 + spread),
         )
     c = scenario.coupling
     drive = None
     if c is not None and c["drive_period_s"] is not None:
-        drive = PeriodicDrive(
-            2 * np.pi / c["drive_period_s"],
-            form="hopf" if scenario.oscillator == "hopf" else "velocity",
-            amplitude=1.0 if scenario.oscillator == "hopf" else 2 * np.sqrt(scenario.vdp["a"]),
-        )
-    return Crowd(
+        drive = beat(c["drive_period_s"])
+    kwargs = dict(
         positions=np.concatenate(positions),
         headings=np.concatenate(headings),
         goals=np.concatenate(goals),
@@ -731,6 +793,11 @@ def build(scenario: Scenario) -> Crowd:
         zone=zone,
         partners=None if z is None else z["partners"],
     )
+    if generator is None:
+        return Crowd(**kwargs)
+    for key in ("body", "body_styles"):
+        kwargs.pop(key)
+    return GeneratorCrowd(generator, "straight", "turn-left", "turn-right", **kwargs)
 
 
 def sync_time(dispersion: np.ndarray, dt: float, threshold: float, hold_s: float) -> float | None:
@@ -770,7 +837,13 @@ def metrics(scenario: Scenario, crowd: Crowd) -> dict:
     if scenario.zone is not None:
         z = scenario.zone
         a = couples_adjacency(z["partners"], scenario.n)
-        report = analyse(a, k=z["k"], alpha=z["alpha"] if z["drive_period_s"] else 0.0)
+        report = analyse(
+            a,
+            k=z["k"],
+            alpha=z["alpha"] if z["drive_period_s"] else 0.0,
+            oscillator=crowd.oscillator,
+            params=crowd.oscillator_params(),
+        )
     if c is not None:
         topology = c["topology"] if c["name"] == "custom" else c["name"]
         report = analyse(
@@ -778,14 +851,8 @@ def metrics(scenario: Scenario, crowd: Crowd) -> dict:
             len(c["members"]),
             c["k"],
             c["alpha"],
-            oscillator=scenario.oscillator,
-            params={
-                "zeta": scenario.vdp["zeta"],
-                "a": scenario.vdp["a"],
-                "omega0": float(np.median(crowd.omega)),
-            }
-            if scenario.oscillator == "vdp"
-            else None,
+            oscillator=crowd.oscillator,
+            params=crowd.oscillator_params(),
         )
     out = {
         "scenario": scenario.name,
@@ -921,13 +988,13 @@ def save(
         "styles": np.asarray(crowd.styles),
         "fps": np.asarray(scenario.record_fps),
     }
-    if crowd.body is not None:
+    if crowd.skeleton is not None:
         arrays.update(
             angles=record.angles,
             positions=record.positions.astype(np.float32),
-            parents=crowd.body.skeleton.parents,
-            joint_names=np.asarray(crowd.body.skeleton.names),
-            dof_labels=np.asarray(crowd.body.dof_labels),
+            parents=crowd.skeleton.parents,
+            joint_names=np.asarray(crowd.skeleton.names),
+            dof_labels=np.asarray(crowd.dof_labels),
         )
     with atomic_path(out) as tmp, open(tmp, "wb") as fh:
         np.savez_compressed(fh, **arrays)

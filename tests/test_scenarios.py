@@ -174,6 +174,54 @@ def test_folk_dance_partners_fall_out_of_step_outside_and_resync_at_the_entrance
     assert np.all(graph.adjacency_[outside] == 0) and not graph.leader_mask_[outside].any()
 
 
+GENERATOR = """
+name = "generated"
+description = "three online-synthesised walkers"
+duration_s = 12.0
+body = "generator:quick"
+seed = 1
+
+[[group]]
+n = 3
+layout = "line"
+spacing_m = 2.0
+style = "straight"
+goal = "offset"
+goal_offset = [12.0, -6.0]
+
+[coupling]
+topology = "all-to-all"
+k = 1.0
+"""
+
+
+def test_generator_walkers_couple_and_steer_by_turning_morphs(tmp_path):
+    s = sc.load(write(tmp_path, GENERATOR))
+    crowd = sc.build(s)
+    assert 0.05 < crowd.navigator.params.max_turn_rate < 1.0  # measured turning walk, rad/s
+    record = crowd.run(10.0, record_every=6)
+    result = sc.metrics(s, crowd)
+    assert crowd.dispersion[-1] < 0.2 * crowd.dispersion[0]  # coupled through the generators
+    assert result["contraction"]["oscillator"] == "vdp"
+    heading_error = np.abs(
+        np.angle(
+            np.exp(
+                1j * (crowd.navigator.heading - sc.bearing(crowd.navigator.goals - crowd.positions))
+            )
+        )
+    )
+    # straight walking alone drifts off by ~0.1 rad/s; the turning morph holds the course
+    assert heading_error.max() < 0.3
+    J = crowd.skeleton.n_joints
+    assert record.positions.shape == (101, 3, J, 3)
+    walked = np.linalg.norm(record.roots[-1] - record.roots[0], axis=-1)
+    assert np.all(walked > 4.0)
+    with pytest.raises(ConfigError, match="not available with a generator body"):
+        sc.build(
+            sc.load(write(tmp_path, GENERATOR.replace('style = "straight"', "speed_m_s = 1.0")))
+        )
+
+
 def test_simulate_writes_npz_and_json(tmp_path, capsys):
     out = tmp_path / "run.npz"
     rc = main(["simulate", "thesis-7-leader-fulfils", "-o", str(out), "--duration", "2"])
