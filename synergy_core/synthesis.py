@@ -27,6 +27,8 @@ from synergy_core.morphing import blend_styles
 from synergy_core.primitives import limit_cycle, point_attractor, van_der_pol, van_der_pol_rate
 from synergy_core.propagation import FootPlanter, rotate_y
 
+#: Default one-shot joints: at least this share of the largest joint's weight energy.
+ONE_SHOT_SHARE = 0.25
 #: Fastest speed-up over a style's natural gait frequency that the step check allows for.
 MAX_SPEED_FACTOR = 3.0
 
@@ -71,8 +73,10 @@ class OnlineGenerator:
     positions, headings : ndarray, optional
         Start positions ``(N, 2)`` (x, z metres) and headings ``(N,)`` (radians).
     one_shot_joints : sequence of str, optional
-        Joints whose DOFs (and their descendants') take the one-shot movement; default
-        every joint except the root.
+        Joints whose DOFs (and their descendants') take the one-shot movement. Default:
+        chosen per triggered style from its weights on the one-shot source, the
+        joints (not the root) holding at least ``ONE_SHOT_SHARE`` of the largest
+        joint's weight energy, with their descendants.
     """
 
     def __init__(
@@ -125,7 +129,7 @@ class OnlineGenerator:
         self.attractor = np.zeros(N)
         self._u = np.full(N, -1.0)
         self._pulse = np.zeros(N)
-        self._one_shot_mask = self._joint_mask(one_shot_joints)
+        self._one_shot_mask = None if one_shot_joints is None else self._joint_mask(one_shot_joints)
         D, n_o = len(model.dof_labels), len(self.O)
         self._one_shot_weights = np.zeros((N, D, n_o))  # masked w_io of the triggered style
         self._one_shot_shift = np.zeros((N, D, n_o))
@@ -156,18 +160,30 @@ class OnlineGenerator:
             ) from None
 
     def _joint_mask(self, joints) -> np.ndarray:
-        J = self.skeleton.n_joints
-        parents = self.skeleton.parents
-        if joints is None:
-            chosen = np.ones(J, bool)
-            chosen[0] = False
-        else:
-            chosen = np.zeros(J, bool)
-            for name in joints:
+        """DOF mask (D,) of the named joints and their descendants."""
+        chosen = np.zeros(self.skeleton.n_joints, bool)
+        for name in joints:
+            try:
                 chosen[self.skeleton.index(name)] = True
-            for j in range(1, J):  # parents precede children
-                chosen[j] |= chosen[parents[j]]
+            except KeyError as err:
+                raise SynthesisError(f"one-shot joint: {err.args[0]}") from None
+        return self._descendant_mask(chosen)
+
+    def _descendant_mask(self, chosen: np.ndarray) -> np.ndarray:
+        parents = self.skeleton.parents
+        for j in range(1, self.skeleton.n_joints):  # parents precede children
+            chosen[j] |= chosen[parents[j]]
         return chosen[self._dof_flat // 3].astype(float)
+
+    def one_shot_mask(self, style: str) -> np.ndarray:
+        """DOFs (mask (D,) of 0/1) that take the one-shot movement of ``style``."""
+        if self._one_shot_mask is not None:
+            return self._one_shot_mask
+        w = self.model.weights[self.model.style_index(style)][:, self.O]
+        energy = np.zeros(self.skeleton.n_joints)
+        np.add.at(energy, self._dof_flat // 3, np.sum(w * w, axis=1))
+        energy[0] = 0.0  # the root carries the walking: never moved by a one-shot
+        return self._descendant_mask(energy >= ONE_SHOT_SHARE * energy.max())
 
     def _cycle_state(self, phase: np.ndarray) -> np.ndarray:
         """Limit-cycle state (y, y') at phase (N,) cycles, for the current omega0."""
@@ -260,7 +276,7 @@ class OnlineGenerator:
         idx = self._avatars(avatars)
         s = self.model.style_index(style)
         m = self.mapping
-        w = self.model.weights[s][:, self.O] * self._one_shot_mask[:, None]
+        w = self.model.weights[s][:, self.O] * self.one_shot_mask(style)[:, None]
         self._one_shot_weights[idx] = w
         shift = np.broadcast_to(
             m.one_shot_shift(self.model.delays[s][:, self.O]), (len(idx),) + w.shape

@@ -303,3 +303,18 @@ def test_style_blending_and_morph_weights(model):
         StyleSchedule((0.0, 0.0), ("straight", "run"))
     with pytest.raises(SynergyError, match="max_turn_rate"):
         turning_eta(1.0, 0.0)
+
+
+def test_default_one_shot_joints_follow_the_weights():
+    model = one_shot_model()
+    g = OnlineGenerator(model, 1, "straight", DT)
+    mask = g.one_shot_mask("punch").astype(bool)
+    root = np.array([lab.startswith("root.") for lab in model.dof_labels])
+    assert mask.any() and not mask[root].any()
+    # the chosen joints hold the bulk of the punch's one-shot weight energy
+    w2 = model.weights[model.style_index("punch")][:, 3] ** 2
+    assert w2[mask].sum() > 0.5 * w2[~root].sum()
+    ref = OnlineGenerator(model, 1, "straight", DT, mapping=g.mapping)
+    g.trigger("punch")
+    moved = np.array([g.step()[0][0] - ref.step()[0][0] for _ in range(60)])
+    assert np.abs(moved[:, ~mask]).max() == 0.0 and np.abs(moved[:, mask]).max() > 0.0
