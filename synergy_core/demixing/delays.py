@@ -95,7 +95,7 @@ def _newton_circular(R: np.ndarray, s: np.ndarray, tau: np.ndarray, n_steps: int
     return tau, c / energy
 
 
-def _parabolic_linear(R, s, tau, centre, left, right, inside, lo, hi, levels=(1.0, 0.25, 0.0625)):
+def _parabolic_linear(R, s, tau, centre, left, right, inside, lo, hi, levels=(1.0, 0.2)):
     """Refine integer lags of a linear shift by parabolic steps on exact scores, h shrinking."""
     score = centre
     for level, h in enumerate(levels):

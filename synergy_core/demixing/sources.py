@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.sparse.linalg import LinearOperator, cg
 
-from synergy_core.demixing.shifts import linear_shift
+from synergy_core.demixing.shifts import padded_length
 
 
 def max_harmonic(T: int, n_harmonics: int | None) -> int:
@@ -63,7 +63,7 @@ def nonperiodic_sources(
     weights: np.ndarray,
     delays: np.ndarray,
     start: np.ndarray,
-    maxiter: int = 50,
+    maxiter: int = 30,
     ridge: float = 1e-9,
 ) -> np.ndarray:
     """Least-squares non-periodic sources under linear shifts.
@@ -89,13 +89,19 @@ def nonperiodic_sources(
     """
     q, T = start.shape
     lam = ridge * float(np.sum(weights**2))
+    L = padded_length(T)
+    k = np.arange(L // 2 + 1)
+    phase = np.exp(-2j * np.pi * k * delays[..., None] / L)  # (m, q, K): fixed during CG
+    wphase = weights[..., None] * phase
 
-    def forward(v):  # (q*T,) -> (m, T)
-        return np.einsum("iq,iqt->it", weights, linear_shift(v.reshape(q, T)[None], delays))
+    def forward(v):  # (q*T,) -> (m, T): sum_q w_iq s_q(t - tau_iq)
+        V = np.fft.rfft(v.reshape(q, T), n=L, axis=1)
+        return np.fft.irfft(np.einsum("iqk,qk->ik", wphase, V), n=L, axis=1)[:, :T]
 
-    def adjoint(u):  # (m, T) -> (q*T,)
-        back = linear_shift(u[:, None, :], -delays)  # (m, q, T)
-        return np.einsum("iq,iqt->qt", weights, back).ravel()
+    def adjoint(u):  # (m, T) -> (q*T,): sum_i w_iq u_i(t + tau_iq), cropped
+        U = np.fft.rfft(u, n=L, axis=1)
+        back = np.fft.irfft(np.einsum("iqk,ik->qk", np.conj(wphase), U), n=L, axis=1)
+        return back[:, :T].ravel()
 
     normal = LinearOperator((q * T, q * T), matvec=lambda v: adjoint(forward(v)) + lam * v)
     solution, _ = cg(normal, adjoint(R), x0=start.ravel(), rtol=1e-10, maxiter=maxiter)
