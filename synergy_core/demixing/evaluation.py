@@ -23,6 +23,7 @@ from synergy_core.demixing.anechoic import AnechoicDemixing
 from synergy_core.demixing.base import DemixingBase
 from synergy_core.demixing.baselines import ICADemixing, PCADemixing
 from synergy_core.demixing.datamatrix import StyleMatrix
+from synergy_core.demixing.validation import DemixingInputError
 
 COLUMNS = ["method", "n_sources", "split", "q", "explained_variance"]
 METHODS = ("anechoic", "pca", "ica")
@@ -36,7 +37,7 @@ def make_estimator(method: str, n_sources: int, random_state: int = 0, **anechoi
         return PCADemixing(n_sources)
     if method == "ica":
         return ICADemixing(n_sources, random_state=random_state)
-    raise ValueError(f"unknown method {method!r}; use one of {METHODS}")
+    raise DemixingInputError(f"unknown method {method!r}; use one of {METHODS}")
 
 
 @dataclass(frozen=True)
