@@ -100,14 +100,14 @@ class AnechoicDemixing(DemixingBase):
     # -- hyper-parameters -------------------------------------------------------------
     def _periodic_flags(self) -> np.ndarray:
         n = check_n_sources(self.n_sources)
-        flags = np.broadcast_to(np.asarray(self.periodic, bool), (n,)) if np.ndim(
-            self.periodic
-        ) == 0 else np.asarray(self.periodic, bool)
+        flags = np.asarray(self.periodic, bool)
+        if flags.ndim == 0:
+            flags = np.full(n, bool(flags))
         if flags.shape != (n,):
             raise DemixingInputError(
                 f"periodic must be a bool or {n} bools (one per source), got {self.periodic!r}"
             )
-        return flags.copy()
+        return flags
 
     def _max_delay(self, T: int) -> float:
         if self.max_delay is None:
