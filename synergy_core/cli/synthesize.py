@@ -205,6 +205,8 @@ def _run(args) -> int:
 def _reconstruction(args, model, style: str):
     from synergy_core import gait
     from synergy_core.datasets import load_dataset
+    from synergy_core.demixing.datamatrix import StyleMatrix
+    from synergy_core.demixing.learning import learning_data
     from synergy_core.reconstruction import reconstruction_table
 
     if args.pca_model:
@@ -213,17 +215,21 @@ def _reconstruction(args, model, style: str):
         pca = load_model(args.model, "pca")
     else:
         pca = None
-    clips = model.provenance.get("clips")
-    motions = load_dataset(args.dataset)
-    if clips:
-        motions = {c: motions[c] for c in clips if c in motions}
-    cycles = gait.cycle_set(motions, T=model.T)
-    names, means = cycles.style_means()
-    if style not in names:
-        raise SynergyError(f"no {style!r} cycles in {args.dataset} (styles: {', '.join(names)})")
-    index = {lab: i for i, lab in enumerate(cycles.dof_labels)}
+    # the gait matrix that synergy learn fits (one mean cycle per style); for a model
+    # whose styles are gait labels of its own clips, their mean cycle per label
+    matrix = learning_data(args.dataset, T=model.T).gait
+    if style not in matrix.styles:
+        clips = load_dataset(args.dataset, clips=list(model.provenance.get("clips", [])))
+        matrix = StyleMatrix.from_cycle_set(gait.cycle_set(clips, T=model.T), by="style")
+    if style not in matrix.styles:
+        raise SynergyError(
+            f"no style {style!r} in the {args.dataset} gait cycles "
+            f"(styles: {', '.join(matrix.styles)})"
+        )
+    index = {lab: i for i, lab in enumerate(matrix.dof_labels)}
     missing = [lab for lab in model.dof_labels if lab not in index]
     if missing:
         raise SynergyError(f"the {args.dataset} cycles lack the model's DOFs {missing}")
-    original = means[names.index(style)][:, [index[lab] for lab in model.dof_labels]]
+    cols = [index[lab] for lab in model.dof_labels]
+    original = matrix.trials[matrix.style_index(style)][:, cols]
     return reconstruction_table(original, style, model, pca)
