@@ -31,8 +31,12 @@ def atomic_path(path: str | Path, suffix: str | None = None) -> Iterator[Path]:
         suffix=suffix if suffix is not None else path.suffix,
     )
     os.close(fd)
+    # mkstemp makes the file private (0600); give it the permissions a plain open() would
+    umask = os.umask(0)
+    os.umask(umask)
     try:
         yield Path(tmp)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
