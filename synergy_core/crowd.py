@@ -19,7 +19,9 @@ another style near avatars of other groups (sigmoid, 5.6), and the turning morph
 towards the left or right turning walk in proportion to the turning rate (5.12).
 Joint angles are the style-weighted gait cycles of recorded data sampled at the
 oscillator's phase; world joint positions follow by forward kinematics with the
-root yawed to the heading and the lowest joint on the floor.
+root yawed to the heading and the lowest joint on the floor. :class:`GeneratorCrowd`
+instead drives the online synthesis (:class:`synergy_core.synthesis.OnlineGenerator`):
+learned synergies, Van der Pol primitives and foot-planted propagation.
 
 Everything is stepped as arrays over all avatars; there is no loop per avatar.
 """
