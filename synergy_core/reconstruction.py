@@ -108,7 +108,7 @@ def reconstruction_table(
         offline = model.reconstruct(style)
         mapping = SynergyMapping(**(mapping_args or {})).fit(model.sources, model.periodic)
         online = align_phase(online_cycle(model, style, dt, mapping=mapping), original)
-        n = int(np.sum(model.periodic))
+        n = int(model.sources.shape[0])
         label = "oscillators + SVR" if kind == "anechoic" else "PCA-driven oscillators"
         rows.append((f"offline {kind}", unexplained_variance_pct(original, offline), n))
         rows.append((f"online {label}", unexplained_variance_pct(original, online), n))

@@ -20,9 +20,10 @@ from pathlib import Path
 import numpy as np
 
 from synergy_core.atomic import atomic_path
+from synergy_core.demixing.shifts import mix
 from synergy_core.errors import SynergyError
 from synergy_core.integrate import check_step, rk4_step
-from synergy_core.mapping import SynergyMapping, delay_angles
+from synergy_core.mapping import TWO_PI, SynergyMapping, delay_angles
 from synergy_core.morphing import blend_styles
 from synergy_core.primitives import limit_cycle, point_attractor, van_der_pol, van_der_pol_rate
 from synergy_core.propagation import FootPlanter, rotate_y
@@ -115,6 +116,10 @@ class OnlineGenerator:
         self._dt_check()
         # oscillators start on the limit cycle, at the given phase
         self._cycle_fine = _fine_cycle(self.mapping)
+        self._gait_term, self._phase_time = gait_cycle_terms(model, self.mapping)
+        self._style_a = np.zeros(N, dtype=np.intp)
+        self._style_b = np.zeros(N, dtype=np.intp)
+        self._eta = np.zeros(N)
         self.time = 0.0
         self.osc = np.zeros((N, len(self.P), 2))
         self._omega0 = np.ones(N)
@@ -208,6 +213,7 @@ class OnlineGenerator:
     def _set_params(self, a, b, eta, rescale: bool = True, avatars=None) -> None:
         idx = np.arange(self.n_avatars) if avatars is None else avatars
         p = blend_styles(self.model, a, b, eta)
+        self._style_a[idx], self._style_b[idx], self._eta[idx] = a, b, eta
         if avatars is None:
             self.means, self._frequency = p.means, p.frequency
             self.weights = np.ascontiguousarray(p.weights[:, :, self.P])
@@ -312,6 +318,9 @@ class OnlineGenerator:
             "one_shot_shift": self._one_shot_shift.copy(),
             "one_shot_rest": self._one_shot_rest.copy(),
             "attractor": self.attractor.copy(),
+            "style_a": self._style_a.copy(),
+            "style_b": self._style_b.copy(),
+            "eta": self._eta.copy(),
             "u": self._u.copy(),
             "pulse": self._pulse.copy(),
         }
@@ -338,6 +347,9 @@ class OnlineGenerator:
         self._one_shot_shift = np.array(state["one_shot_shift"], float)
         self._one_shot_rest = np.array(state["one_shot_rest"], float)
         self.attractor = np.array(state["attractor"], float)
+        self._style_a = np.array(state["style_a"], np.intp)
+        self._style_b = np.array(state["style_b"], np.intp)
+        self._eta = np.array(state["eta"], float)
         self._u = np.array(state["u"], float)
         self._pulse = np.array(state["pulse"], float)
         self.planter.load_state_dict(
@@ -399,6 +411,17 @@ class OnlineGenerator:
         self.angles = self.joint_angles()
         return self.angles, self.positions(self.angles)
 
+    def _gait_cycle_term(self, z0: np.ndarray) -> np.ndarray:
+        """The gait styles' non-periodic-source term at the first oscillator's phase, (N, D)."""
+        theta = np.arctan2(z0[:, 1], z0[:, 0])
+        t = np.interp(np.mod(theta, TWO_PI), *self._phase_time)  # cycle time, samples
+        i = np.minimum(t.astype(np.intp), self.model.T - 1)
+        f = (t - i)[:, None]
+        R = self._gait_term
+        ra = R[self._style_a, i] + f * (R[self._style_a, i + 1] - R[self._style_a, i])
+        rb = R[self._style_b, i] + f * (R[self._style_b, i + 1] - R[self._style_b, i])
+        return ra + self._eta[:, None] * (rb - ra)
+
     def _one_shot_eval(self, ell: np.ndarray, shift: np.ndarray) -> np.ndarray:
         if self.evaluator == "table":
             return self.mapping.one_shot_table(ell, shift)
@@ -410,8 +433,10 @@ class OnlineGenerator:
         ``x_i = m_i + sum_j w_ij f_j(H_ij y_j)`` over the periodic sources with the
         (morphed) gait style, plus, on the one-shot DOFs, the triggered style's
         ``w_io (f_o(l - shift_io) - f_o(rest))`` (zero until a trigger and after the
-        movement returns). The gait style's own weights on a non-periodic source
-        are not used: that source is driven only by the trigger.
+        movement returns). A model fitted on gait and one-shot trials together also
+        gives the gait styles weights on the non-periodic source; that term of the
+        gait cycle (:func:`gait_cycle_terms`) is read at the phase of the first
+        oscillator.
         """
         m = self.mapping
         z = m.scaled_state(self.osc, self._omega0[:, None])
@@ -421,6 +446,7 @@ class OnlineGenerator:
             f = m.periodic_exact(z, self.phi)
         x = self.means + np.einsum("ndj,ndj->nd", self.weights, f)
         if len(self.O):
+            x += self._gait_cycle_term(z[:, 0])
             ell = np.broadcast_to(m.logit(self.attractor)[:, None], (self.n_avatars, len(self.O)))
             delta = self._one_shot_eval(ell, self._one_shot_shift) - self._one_shot_rest
             x += np.einsum("ndj,ndj->nd", self._one_shot_weights, delta)
@@ -524,6 +550,43 @@ class HeadingFrameKinematics:
             if self._needs_global[j]:
                 glob[j] = glob[p] @ local[row[j]]
         return pos.swapaxes(0, 1)
+
+
+def gait_cycle_terms(model, mapping: SynergyMapping) -> tuple[np.ndarray, tuple]:
+    """Each style's non-periodic-source term over its cycle, and phase -> cycle time.
+
+    ``r_s(t) = sum_o w_so s_o(t - tau_so)`` (linear shifts, as fitted) for the
+    non-periodic sources o. It is not periodic (``r(T) != r(0)``), so a linear ramp
+    over the cycle removes the jump between the last and the first sample (the
+    online cycle repeats). Read online at the phase of the first oscillator: the
+    scaled limit cycle's polar angle is mapped to the time of the cycle sample at
+    that angle, which undoes the oscillator's non-uniform angular speed.
+
+    Returns
+    -------
+    terms : ndarray, shape (S, T + 1, D)
+        Radians; sample T repeats sample 0. Zeros without non-periodic sources.
+    phase_time : tuple of ndarray
+        ``(angles, times)`` for ``np.interp``: polar angle (rad, 0 .. 2 pi) -> cycle
+        time in samples (0 .. T).
+    """
+    T, S, D = model.T, len(model.styles), len(model.dof_labels)
+    O = np.flatnonzero(~np.asarray(model.periodic, bool))
+    terms = np.zeros((S, T + 1, D))
+    if len(O):
+        for s in range(S):
+            r = mix(
+                model.sources[O], model.weights[s][:, O], model.delays[s][:, O], model.periodic[O]
+            )
+            r = r.T  # (T, D)
+            jump = 2.0 * r[-1] - r[-2] - r[0]  # extrapolated r(T) minus r(0)
+            r = r - np.arange(T)[:, None] / T * jump
+            terms[s, :T], terms[s, T] = r, r[0]
+    cycle = limit_cycle(mapping.zeta_ratio, mapping.a, 1.0, T)
+    z = mapping.scaled_state(cycle, 1.0)
+    angles = np.unwrap(np.arctan2(z[:, 1], z[:, 0]))
+    angles = angles - angles[0]  # sample 0 (the maximum of y) sits at angle 0
+    return terms, (np.append(angles, TWO_PI), np.arange(T + 1.0))
 
 
 def _fine_cycle(mapping: SynergyMapping, n: int = 1024) -> np.ndarray:

@@ -12,6 +12,7 @@ from synergy_core.errors import SynergyError
 from synergy_core.io.bvh import read_bvh
 from synergy_core.kinematics import forward_kinematics
 from synergy_core.mapping import SynergyMapping
+from synergy_core.model import SynergyModel
 from synergy_core.morphing import (
     StyleSchedule,
     blend_styles,
@@ -27,7 +28,12 @@ from synergy_core.reconstruction import (
 )
 from synergy_core.rotations import rotvec_to_matrix
 from synergy_core.sequences import continuity, morph_sequence
-from synergy_core.synthesis import HeadingFrameKinematics, OnlineGenerator, rotvec_matrices
+from synergy_core.synthesis import (
+    HeadingFrameKinematics,
+    OnlineGenerator,
+    gait_cycle_terms,
+    rotvec_matrices,
+)
 
 DT = 1 / 120
 
@@ -318,3 +324,26 @@ def test_default_one_shot_joints_follow_the_weights():
     g.trigger("punch")
     moved = np.array([g.step()[0][0] - ref.step()[0][0] for _ in range(60)])
     assert np.abs(moved[:, ~mask]).max() == 0.0 and np.abs(moved[:, mask]).max() > 0.0
+
+
+def test_gait_term_of_the_non_periodic_source_is_reproduced_online():
+    model = one_shot_model()
+    mapping = SynergyMapping().fit(model.sources, model.periodic)
+    terms, (angles, times) = gait_cycle_terms(model, mapping)
+    s = model.style_index("straight")
+    periodic_only = model.weights.copy()
+    periodic_only[:, :, ~model.periodic] = 0.0
+    without = SynergyModel(**{**vars(model), "weights": periodic_only})
+    # the term is the offline model minus its periodic part, made periodic by a ramp
+    r = model.reconstruct("straight") - without.reconstruct("straight")
+    np.testing.assert_allclose(terms[s, 0], r[0], atol=1e-12)
+    np.testing.assert_allclose(terms[s, -1], terms[s, 0])
+    assert np.abs(terms[s, :-1] - r).max() <= np.abs(2 * r[-1] - r[-2] - r[0]).max() + 1e-12
+    assert np.all(np.diff(angles) > 0) and angles[0] == 0.0 and times[-1] == model.T
+    # online, the straight cycle follows the full offline model better than the
+    # periodic part alone would
+    offline = model.reconstruct("straight")
+    on = align_phase(online_cycle(model, "straight", DT, mapping=mapping), offline)
+    uv_full = unexplained_variance_pct(offline, on)
+    uv_without = unexplained_variance_pct(offline, without.reconstruct("straight"))
+    assert uv_full < 0.5 * uv_without, (uv_full, uv_without)
