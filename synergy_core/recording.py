@@ -35,6 +35,8 @@ class Recording:
         self._angles: list[np.ndarray] = []
         self._roots: list[np.ndarray] = []
         self._headings: list[np.ndarray] = []
+        self._scaled: list[np.ndarray] = []
+        self._phi: list[np.ndarray] = []
 
     def capture(self) -> None:
         """Store the generator's current frame (angles, root, heading) of the kept avatars."""
@@ -43,6 +45,9 @@ class Recording:
         self._angles.append(g.angles[self.avatars].copy())
         self._roots.append(g.root_positions[self.avatars])
         self._headings.append(g.planter.heading[self.avatars].copy())
+        k = self.avatars
+        self._scaled.append(g.mapping.scaled_state(g.osc[k], g.omega0[k, None]))
+        self._phi.append(g.phi[k].copy())
 
     @property
     def times(self) -> np.ndarray:
@@ -63,6 +68,26 @@ class Recording:
     def headings(self) -> np.ndarray:
         """Headings, radians, shape (F, n_kept)."""
         return np.asarray(self._headings)
+
+    @property
+    def scaled_states(self) -> np.ndarray:
+        """Oscillator states in the scaled phase plane, shape (F, n_kept, n_periodic, 2)."""
+        return np.asarray(self._scaled)
+
+    @property
+    def delay_angles(self) -> np.ndarray:
+        """Delay angles phi_ij in use, radians, shape (F, n_kept, D, n_periodic)."""
+        return np.asarray(self._phi)
+
+    def table_error(self, every: int = 10) -> float:
+        """Largest error of the polar table against the exact SVR evaluator, source units.
+
+        Over every ``every``-th recorded frame of every kept avatar: the states and
+        delay angles that occurred.
+        """
+        z = self.scaled_states[::every].reshape((-1,) + self.scaled_states.shape[2:])
+        phi = self.delay_angles[::every].reshape((-1,) + self.delay_angles.shape[2:])
+        return self.generator.mapping.table_error(z, phi)
 
     def motion(self, k: int = 0, name: str = "synthesised") -> Motion:
         """The k-th kept avatar as a :class:`Motion` (root orientation includes the heading)."""

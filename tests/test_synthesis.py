@@ -269,6 +269,7 @@ def test_synthesize_command_writes_bvh_csv_report_and_table(model, tmp_path):
     assert len(angles) == 180 and list(angles.columns[1:]) == model.dof_labels
     report = json.loads(out.with_suffix(".json").read_text())
     assert report["continuity"]["continuous"] is True
+    assert 0 < report["mapping_table_max_error"] < 1e-2 * report["source_range"]
     assert report["schedule"]["styles"][2] == "turn-left"
     rows = pd.read_csv(table)
     assert list(rows.columns[:2]) == ["model", "unexplained_variance_pct"]

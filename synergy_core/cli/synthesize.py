@@ -172,6 +172,8 @@ def _run(args) -> int:
             "continuous": bool(cont.angle_ratio > 1.8 and cont.root_ratio > 1.8),
         },
         "foot_skate_m_s": {"mean": skate.mean_m_s, "p95": skate.p95_m_s},
+        "mapping_table_max_error": rec.table_error(),
+        "source_range": float(np.ptp(model.sources[model.periodic])),
         "pelvis_vertical_ptp_m": pelvis_vertical(motion),
         "path_length_m": distance,
     }
@@ -194,6 +196,11 @@ def _run(args) -> int:
         f"(ratio dt/(dt/2) {c['angle_ratio']:.3f}), largest root step "
         f"{c['max_root_step_m']:.4f} m (ratio {c['root_ratio']:.3f}); "
         f"{'continuous' if c['continuous'] else 'JUMPS'}"
+    )
+    print(
+        "polar table vs exact SVR evaluator over the states that occurred: largest error "
+        f"{report['mapping_table_max_error']:.2e} (periodic sources span "
+        f"{report['source_range']:.3f})"
     )
     print(
         f"foot skate: mean {skate.mean_m_s:.4f} m/s, p95 {skate.p95_m_s:.4f} m/s; "
