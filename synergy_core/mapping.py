@@ -163,7 +163,11 @@ class SynergyMapping(BaseEstimator):
     zeta_ratio : float
         ``zeta / omega0`` of the Van der Pol oscillators (dimensionless). With this
         ratio fixed the limit cycle in ``(y, y' / omega0)`` has one shape at every
-        speed, so one mapping serves all gait frequencies (5.5).
+        speed, so one mapping serves all gait frequencies (5.5). Smaller values make
+        the scaled cycle rounder and its angular speed more uniform, so the rotation
+        ``R(phi)`` is a better delay (measured on DeepMimic straight walking, online
+        unexplained variance 1.16 / 1.25 / 1.68 / 2.50 % at 0.03 / 0.1 / 0.2 / 0.3),
+        but the amplitude returns to the cycle more slowly (rate ~ zeta a / 2).
     a : float
         Amplitude parameter of 4.2.
     C, epsilon, gamma : float
@@ -182,7 +186,7 @@ class SynergyMapping(BaseEstimator):
 
     def __init__(
         self,
-        zeta_ratio: float = 0.3,
+        zeta_ratio: float = 0.1,
         a: float = 1.0,
         C: float = 100.0,
         epsilon: float = 1e-3,

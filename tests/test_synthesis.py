@@ -150,7 +150,7 @@ def test_coupled_oscillators_resynchronise_after_a_noise_burst(model, mapping):
         g = OnlineGenerator(model, 1, "straight", DT, mapping=mapping, k=k)
         for _ in range(int(0.5 * period / DT)):  # half a cycle of strong noise (4.8)
             noise = np.zeros((1, 3))
-            noise[0, 1] = rng.normal(scale=500.0)
+            noise[0, 1] = rng.normal(scale=800.0)
             g.step(noise=noise)
         spreads[k] = [cycle_phase_spread(g, period) for _ in range(4)]  # 4 cycles after
     # the same burst: uncoupled, the oscillators stay out of phase (neutral phase) ...
@@ -262,11 +262,11 @@ def test_synthesize_command_writes_bvh_csv_report_and_table(model, tmp_path):
     out = tmp_path / "seq.bvh"
     table = tmp_path / "table.csv"
     argv = ["synthesize", str(folder), "--seconds", "3", "--out", str(out)]
-    assert main([*argv, "--reconstruction", str(table), "--fps", "60"]) == 0
+    assert main([*argv, "--reconstruction", str(table), "--fps", "100"]) == 0
     motion = read_bvh(out)
-    assert motion.n_frames == 180 and motion.fps == pytest.approx(60.0)
+    assert motion.n_frames == 300 and motion.fps == pytest.approx(100.0)
     angles = pd.read_csv(out.with_suffix(".csv"))
-    assert len(angles) == 180 and list(angles.columns[1:]) == model.dof_labels
+    assert len(angles) == 300 and list(angles.columns[1:]) == model.dof_labels
     report = json.loads(out.with_suffix(".json").read_text())
     assert report["continuity"]["continuous"] is True
     assert 0 < report["mapping_table_max_error"] < 1e-2 * report["source_range"]
