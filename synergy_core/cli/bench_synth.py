@@ -62,8 +62,8 @@ def _median_step_s(model, mapping, n: int, steps: int, repeats: int) -> tuple[fl
 def stage_breakdown(model, mapping, n: int, steps: int) -> dict[str, float]:
     """Median milliseconds per step of each stage for n avatars, and of the whole step.
 
-    Each stage is timed alone, repeatedly, so its data stay in cache; the entry
-    ``"rest (glue, cache misses)"`` is the whole step minus the stages.
+    Each stage is timed alone, repeatedly (its data stay in cache), so the stages
+    need not add up to the whole step exactly.
     """
     from synergy_core.integrate import rk4_step
     from synergy_core.primitives import van_der_pol
@@ -99,8 +99,6 @@ def stage_breakdown(model, mapping, n: int, steps: int) -> dict[str, float]:
             fn()
             times.append(time.thread_time() - t0)
         out[name] = 1e3 * float(np.median(times))
-    parts = sum(v for k, v in out.items() if k != "whole step")
-    out["rest (glue, cache misses)"] = out["whole step"] - parts
     return out
 
 
