@@ -161,6 +161,8 @@ class SynergyModel:
             )
             weights[active], delays[active] = fix.weights, fix.delays
             provenance["subperiods"] = fix.subperiods.tolist()
+            O = mix(estimator.sources_, fix.weights, fix.delays, estimator.periodic_)
+            provenance["q_model"] = float(1 - np.linalg.norm(Xc - O) / np.linalg.norm(Xc))
         S, D, n = len(matrix.styles), len(matrix.dof_labels), estimator.sources_.shape[0]
         return cls(
             sources=estimator.sources_,

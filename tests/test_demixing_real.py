@@ -64,3 +64,4 @@ def test_model_from_the_fit_reconstructs_every_style(deepmimic_data, anechoic3, 
     q = 1 - np.linalg.norm(X - O) / np.linalg.norm(Xc)
     # corrected delays and re-fitted weights keep the fit close to the estimator's
     assert q > anechoic3.q_ - 0.02
+    assert model.provenance["q_model"] == pytest.approx(q)
