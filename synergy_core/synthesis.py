@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from synergy_core.anatomy import find_joint
 from synergy_core.atomic import atomic_path
 from synergy_core.demixing.shifts import mix
 from synergy_core.errors import SynergyError
@@ -75,9 +76,10 @@ class OnlineGenerator:
         Start positions ``(N, 2)`` (x, z metres) and headings ``(N,)`` (radians).
     one_shot_joints : sequence of str, optional
         Joints whose DOFs (and their descendants') take the one-shot movement. Default:
-        chosen per triggered style from its weights on the one-shot source, the
-        joints (not the root) holding at least ``ONE_SHOT_SHARE`` of the largest
-        joint's weight energy, with their descendants.
+        chosen per triggered style from its weights on the one-shot source: the arm
+        or leg (found by joint-name rules) with the largest weight energy; on rigs
+        without named limbs, the joints (not the root) holding at least
+        ``ONE_SHOT_SHARE`` of the largest joint's weight energy.
     """
 
     def __init__(
@@ -187,8 +189,26 @@ class OnlineGenerator:
         w = self.model.weights[self.model.style_index(style)][:, self.O]
         energy = np.zeros(self.skeleton.n_joints)
         np.add.at(energy, self._dof_flat // 3, np.sum(w * w, axis=1))
-        energy[0] = 0.0  # the root carries the walking: never moved by a one-shot
+        limbs = self._limbs()
+        if limbs:  # the arm or leg that carries most of the movement, with its subtree
+            best = max(limbs, key=lambda subtree: energy[subtree].sum())
+            return self._descendant_mask(best.copy())
+        energy[0] = 0.0  # no limbs found by name: every strongly weighted joint but the root
         return self._descendant_mask(energy >= ONE_SHOT_SHARE * energy.max())
+
+    def _limbs(self) -> list[np.ndarray]:
+        """Subtrees (joint masks) of the arms (shoulder) and legs (hip) found by name."""
+        out = []
+        for part in ("shoulder", "hip"):
+            for side in ("left", "right"):
+                j = find_joint(self.skeleton, part, side)
+                if j is not None:
+                    chosen = np.zeros(self.skeleton.n_joints, bool)
+                    chosen[j] = True
+                    for k in range(j + 1, self.skeleton.n_joints):
+                        chosen[k] |= chosen[self.skeleton.parents[k]]
+                    out.append(chosen)
+        return out
 
     def _cycle_state(self, phase: np.ndarray) -> np.ndarray:
         """Limit-cycle state (y, y') at phase (N,) cycles, for the current omega0."""

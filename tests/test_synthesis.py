@@ -316,11 +316,18 @@ def test_default_one_shot_joints_follow_the_weights():
     model = one_shot_model()
     g = OnlineGenerator(model, 1, "straight", DT)
     mask = g.one_shot_mask("punch").astype(bool)
-    root = np.array([lab.startswith("root.") for lab in model.dof_labels])
-    assert mask.any() and not mask[root].any()
-    # the chosen joints hold the bulk of the punch's one-shot weight energy
+    joint_of = [lab.split(".")[0] for lab in model.dof_labels]
+    chosen = {j for j, k in zip(joint_of, mask, strict=True) if k}
+    limbs = {  # the DeepMimic limbs' rotating joints
+        side: {f"{side}_shoulder", f"{side}_elbow"} for side in ("left", "right")
+    } | {
+        f"{side} leg": {f"{side}_hip", f"{side}_knee", f"{side}_ankle"}
+        for side in ("left", "right")
+    }
+    # one whole arm or leg: the one with the largest weight energy on the one-shot source
     w2 = model.weights[model.style_index("punch")][:, 3] ** 2
-    assert w2[mask].sum() > 0.5 * w2[~root].sum()
+    energy = {k: sum(w2[i] for i, j in enumerate(joint_of) if j in v) for k, v in limbs.items()}
+    assert chosen == limbs[max(energy, key=energy.get)]
     ref = OnlineGenerator(model, 1, "straight", DT, mapping=g.mapping)
     g.trigger("punch")
     moved = np.array([g.step()[0][0] - ref.step()[0][0] for _ in range(60)])
