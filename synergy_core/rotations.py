@@ -105,19 +105,41 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
 def rotvec_to_matrix(v: np.ndarray) -> np.ndarray:
     """Rotation vectors, shape (..., 3), to matrices (..., 3, 3) (Rodrigues).
 
-    Uses a Taylor expansion for small angles so that it is accurate to machine
-    precision everywhere.
+    ``R = I + a K + b K^2`` with ``K`` the skew matrix of ``v``, ``theta = |v|``,
+    ``a = sin(theta)/theta``, ``b = (1 - cos(theta))/theta^2`` (Taylor series below
+    1e-4 rad, accurate to machine precision everywhere).
     """
     v = np.asarray(v, dtype=float)
-    theta2 = np.sum(v * v, axis=-1)
-    theta = np.sqrt(theta2)
-    small = theta < 1e-4
-    safe = np.where(small, 1.0, theta)
-    a = np.where(small, 1 - theta2 / 6 + theta2**2 / 120, np.sin(safe) / safe)
-    b = np.where(small, 0.5 - theta2 / 24 + theta2**2 / 720, (1 - np.cos(safe)) / safe**2)
-    K = _skew(v)
-    eye = np.broadcast_to(np.eye(3), K.shape)
-    return eye + a[..., None, None] * K + b[..., None, None] * (K @ K)
+    return rodrigues(v[..., 0], v[..., 1], v[..., 2])
+
+
+def rodrigues(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """:func:`rotvec_to_matrix` from the three components, each of shape (...).
+
+    Written out per matrix entry (``K^2 = v v^T - theta^2 I``): several times faster
+    than stacking skew matrices, which matters for the many small rotations of a
+    crowd, and it accepts component arrays in any memory layout.
+    """
+    t2 = x * x + y * y + z * z
+    small = t2 < 1e-8
+    t = np.sqrt(np.where(small, 1.0, t2))
+    a = np.where(small, 1.0 - t2 / 6.0, np.sin(t) / t)
+    b = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(t)) / (t * t))
+    out = np.empty(np.shape(x) + (3, 3))
+    d = 1.0 - b * t2
+    bx, by, bz = b * x, b * y, b * z
+    ax, ay, az = a * x, a * y, a * z
+    out[..., 0, 0] = d + bx * x
+    out[..., 1, 1] = d + by * y
+    out[..., 2, 2] = d + bz * z
+    bxy, bxz, byz = bx * y, bx * z, by * z
+    out[..., 0, 1] = bxy - az
+    out[..., 1, 0] = bxy + az
+    out[..., 0, 2] = bxz + ay
+    out[..., 2, 0] = bxz - ay
+    out[..., 1, 2] = byz - ax
+    out[..., 2, 1] = byz + ax
+    return out
 
 
 def matrix_to_rotvec(R: np.ndarray) -> np.ndarray:
@@ -203,23 +225,3 @@ def unwrap_rotvec(v: np.ndarray, axis: int = 0) -> np.ndarray:
             best_d = np.minimum(d, best_d)
         out[t] = best
     return np.moveaxis(out, 0, axis)
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    x, y, z = np.moveaxis(v, -1, 0)
-    zero = np.zeros_like(x)
-    return np.stack(
-        [np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1), np.stack([-y, x, zero], -1)],
-        axis=-2,
-    )
-
-
-def yaw_of(R: np.ndarray) -> np.ndarray:
-    """Heading angle (rotation about the vertical y axis) of matrices (..., 3, 3).
-
-    The heading is the angle of the rotated local forward axis (+x) projected on
-    the floor plane, measured from +x towards -z (counter-clockwise seen from above
-    in a y-up, right-handed frame), in radians.
-    """
-    fwd = R[..., :, 0]
-    return np.arctan2(-fwd[..., 2], fwd[..., 0])

@@ -28,6 +28,7 @@ from synergy_core.mapping import TWO_PI, SynergyMapping, delay_angles
 from synergy_core.morphing import blend_styles
 from synergy_core.primitives import limit_cycle, point_attractor, van_der_pol, van_der_pol_rate
 from synergy_core.propagation import FootPlanter, rotate_y
+from synergy_core.rotations import rodrigues
 
 #: Default one-shot joints: at least this share of the largest joint's weight energy.
 ONE_SHOT_SHARE = 0.25
@@ -487,42 +488,6 @@ class OnlineGenerator:
         return self.planter.translation + ro - o
 
 
-def rotvec_matrices(v: np.ndarray) -> np.ndarray:
-    """Rodrigues' formula elementwise, rotation vectors (..., 3) -> matrices (..., 3, 3).
-
-    ``R = I + a K + b K^2`` with ``K^2 = v v^T - theta^2 I``, ``a = sin(theta)/theta``,
-    ``b = (1 - cos(theta))/theta^2`` (series below 1e-4 rad). Written out per matrix
-    entry, which is several times faster than stacking skew matrices for the many
-    small rotations of a crowd; equal to :func:`synergy_core.rotations.rotvec_to_matrix`
-    to rounding.
-    """
-    return _rodrigues(v[..., 0], v[..., 1], v[..., 2])
-
-
-def _rodrigues(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """:func:`rotvec_matrices` from the three components, each of shape (...)."""
-    t2 = x * x + y * y + z * z
-    small = t2 < 1e-8
-    t = np.sqrt(np.where(small, 1.0, t2))
-    a = np.where(small, 1.0 - t2 / 6.0, np.sin(t) / t)
-    b = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(t)) / (t * t))
-    out = np.empty(x.shape + (3, 3))
-    d = 1.0 - b * t2
-    bx, by, bz = b * x, b * y, b * z
-    ax, ay, az = a * x, a * y, a * z
-    out[..., 0, 0] = d + bx * x
-    out[..., 1, 1] = d + by * y
-    out[..., 2, 2] = d + bz * z
-    bxy, bxz, byz = bx * y, bx * z, by * z
-    out[..., 0, 1] = bxy - az
-    out[..., 1, 0] = bxy + az
-    out[..., 0, 2] = bxz + ay
-    out[..., 2, 0] = bxz - ay
-    out[..., 1, 2] = byz - ax
-    out[..., 2, 1] = byz + ax
-    return out
-
-
 class HeadingFrameKinematics:
     """Forward kinematics of many avatars per step, root at the origin.
 
@@ -547,13 +512,13 @@ class HeadingFrameKinematics:
     def positions(self, angles: np.ndarray) -> np.ndarray:
         """Joint positions (N, J, 3), metres, from rotation vectors (N, J, 3)."""
         a = np.ascontiguousarray(np.moveaxis(angles[:, self.rotating], (0, 1, 2), (2, 1, 0)))
-        return self._chain(_rodrigues(a[0], a[1], a[2]))
+        return self._chain(rodrigues(a[0], a[1], a[2]))
 
     def positions_from_dofs(self, dofs: np.ndarray) -> np.ndarray:
         """Joint positions (N, J, 3) from DOF angles (N, D) (``dof_flat`` given)."""
         comp = np.zeros((3, len(self.rotating), dofs.shape[0]))
         comp[self._dof_axis, self._dof_row] = dofs.T
-        return self._chain(_rodrigues(comp[0], comp[1], comp[2]))
+        return self._chain(rodrigues(comp[0], comp[1], comp[2]))
 
     def _chain(self, local: np.ndarray) -> np.ndarray:
         """Positions (N, J, 3) from local rotations of the rotating joints (J_rot, N, 3, 3)."""

@@ -32,7 +32,6 @@ from synergy_core.synthesis import (
     HeadingFrameKinematics,
     OnlineGenerator,
     gait_cycle_terms,
-    rotvec_matrices,
 )
 
 DT = 1 / 120
@@ -53,7 +52,6 @@ def test_fast_kinematics_equal_core_forward_kinematics(model):
     sk = model.skeleton
     angles = rng.normal(scale=0.7, size=(7, sk.n_joints, 3))
     angles[:, sk.end_site] = 0.0
-    np.testing.assert_allclose(rotvec_matrices(angles), rotvec_to_matrix(angles), atol=1e-14)
     ref = forward_kinematics(sk, np.zeros((7, 3)), rotvec_to_matrix(angles))
     np.testing.assert_allclose(HeadingFrameKinematics(sk).positions(angles), ref, atol=1e-12)
 
