@@ -71,6 +71,15 @@ class AnechoicDemixing(DemixingBase):
         Alternations of the kept start.
     restart_q_ : ndarray, shape (n_restarts,)
         Q reached by every start.
+
+    Notes
+    -----
+    The objective has local optima: the alternation and the pair search find the
+    generating sources and delays of synthetic mixtures of one or two sources, but
+    with three or more strongly overlapping sources and random signed weights they
+    can stop well short of the generating model; compare ``restart_q_`` and use
+    more restarts. The model is invariant to s_j(t - c), tau_ij - c; periodic sources
+    are centred so that their weighted circular-mean delay is zero.
     """
 
     def __init__(
