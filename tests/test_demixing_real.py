@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from synergy_core import AnechoicDemixing, PCADemixing, SynergyModel
-from synergy_core.demixing.evaluation import fit_matrix, row_residual
+from synergy_core.demixing.evaluation import compare, fit_matrix, row_residual
 from synergy_core.demixing.learning import DEEPMIMIC_GAIT, learning_data
 
 
@@ -65,3 +66,13 @@ def test_model_from_the_fit_reconstructs_every_style(deepmimic_data, anechoic3, 
     # corrected delays and re-fitted weights keep the fit close to the estimator's
     assert q > anechoic3.q_ - 0.02
     assert model.provenance["q_model"] == pytest.approx(q)
+
+
+def test_comparison_is_the_same_in_parallel_processes(deepmimic_data):
+    """The (method, n) cells are independent: 2 processes give the serial table."""
+    gait = deepmimic_data.gait.subset(deepmimic_data.gait.styles[:4])
+    kwargs = dict(n_range=[1, 2], methods=["anechoic", "pca"], heldout_style=True, n_restarts=1)
+    serial = compare(gait, processes=1, **kwargs)
+    parallel = compare(gait, processes=2, **kwargs)
+    pd.testing.assert_frame_equal(serial, parallel)
+    assert len(serial) == 2 * 2 * 2

@@ -12,6 +12,7 @@ the anechoic model's Q on the same matrix).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -48,6 +49,8 @@ def register(sub) -> None:
                    help="periodic sources of the saved anechoic model")
     p.add_argument("--no-heldout-style", action="store_true",
                    help="skip the leave-one-style-out split (faster)")
+    p.add_argument("--processes", type=int, default=os.cpu_count() or 1,
+                   help="worker processes for the comparison (default: all cores)")
     p.set_defaults(func=run)
 
 
@@ -111,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
     table = compare(
         data.gait, n_range, heldout_cycles=data.heldout_cycles,
         heldout_style=not args.no_heldout_style, random_state=args.seed,
-        n_restarts=args.restarts,
+        n_restarts=args.restarts, processes=args.processes,
         progress=lambda line: print("  " + line, file=sys.stderr, flush=True),
     )
     _write_csv(table, out / "comparison.csv")

@@ -8,10 +8,12 @@ the weights. All delays are zero.
 
 from __future__ import annotations
 
+import warnings
 from abc import abstractmethod
 
 import numpy as np
 from sklearn.decomposition import PCA, FastICA
+from sklearn.exceptions import ConvergenceWarning
 
 from synergy_core.demixing.base import DemixingBase
 from synergy_core.demixing.validation import DemixingInputError, check_signals
@@ -110,4 +112,10 @@ class ICADemixing(_InstantaneousDemixing):
             tol=self.tol,
             random_state=self.random_state,
         )
-        return ica.fit_transform(Xc.T).T
+        # FastICA's "did not converge" warning is kept in ``converged_`` instead of being
+        # printed for every fit: Q does not depend on it (the subspace is PCA's)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            sources = ica.fit_transform(Xc.T).T
+        self.converged_ = bool(ica.n_iter_ < self.max_iter)
+        return sources

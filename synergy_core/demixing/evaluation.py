@@ -94,6 +94,7 @@ def compare(
     heldout_style: bool = True,
     random_state: int = 0,
     progress: Callable[[str], None] | None = None,
+    processes: int = 1,
     **anechoic,
 ) -> pd.DataFrame:
     """Q and explained variance of each method and number of sources on every split.
@@ -112,6 +113,10 @@ def compare(
     random_state : int
     progress : callable, optional
         Called with a short line after each fit.
+    processes : int
+        Worker processes (each with one BLAS thread); the (method, n) cells are
+        independent and every fit has its own ``random_state``, so the table is the
+        same for any number of processes.
     **anechoic
         Further hyper-parameters of :class:`AnechoicDemixing`.
 
@@ -119,21 +124,51 @@ def compare(
     -------
     pandas.DataFrame with columns method, n_sources, split, q, explained_variance.
     """
-    rows = []
-    for method in methods:
-        for n in n_range:
-            est = fit_matrix(make_estimator(method, n, random_state, **anechoic), matrix)
-            rows.append((method, n, "fit", est.q_, est.explained_variance_))
-            if heldout_cycles is not None:
-                r = row_residual(est, heldout_cycles)
-                rows.append((method, n, "heldout_cycle", r.q, r.explained_variance))
-            if heldout_style and len(matrix.styles) > 1:
-                total = Residual(0.0, 0.0)
-                for style in matrix.styles:
-                    rest = matrix.subset([s for s in matrix.styles if s != style])
-                    held = fit_matrix(clone(est), rest)
-                    total = total + row_residual(held, matrix.subset([style]))
-                rows.append((method, n, "heldout_style", total.q, total.explained_variance))
-            if progress is not None:
-                progress(f"{method} n={n}: Q={est.q_:.4f}")
+    cells = [(method, n) for method in methods for n in n_range]
+    args = (matrix, heldout_cycles, heldout_style, random_state, anechoic)
+    results: dict[tuple[str, int], list] = {}
+    if processes <= 1:
+        for cell in cells:
+            results[cell] = _evaluate_cell(*cell, *args)
+            _report(progress, results[cell])
+    else:
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        # the anechoic fits with many sources are the slow ones: start them first
+        order = sorted(cells, key=lambda c: (c[0] != "anechoic", -c[1]))
+        with ProcessPoolExecutor(max_workers=processes, initializer=_one_blas_thread) as pool:
+            futures = {pool.submit(_evaluate_cell, *cell, *args): cell for cell in order}
+            for future in as_completed(futures):
+                results[futures[future]] = future.result()
+                _report(progress, results[futures[future]])
+    rows = [row for cell in cells for row in results[cell]]
     return pd.DataFrame(rows, columns=COLUMNS)
+
+
+def _report(progress: Callable[[str], None] | None, rows: list) -> None:
+    if progress is not None:
+        method, n, _, q, _ = rows[0]
+        progress(f"{method} n={n}: Q={q:.4f}")
+
+
+def _one_blas_thread() -> None:
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1)
+
+
+def _evaluate_cell(method, n, matrix, heldout_cycles, heldout_style, random_state, anechoic):
+    """Rows (method, n, split, q, explained_variance) of one method and n."""
+    est = fit_matrix(make_estimator(method, n, random_state, **anechoic), matrix)
+    rows = [(method, n, "fit", est.q_, est.explained_variance_)]
+    if heldout_cycles is not None:
+        r = row_residual(est, heldout_cycles)
+        rows.append((method, n, "heldout_cycle", r.q, r.explained_variance))
+    if heldout_style and len(matrix.styles) > 1:
+        total = Residual(0.0, 0.0)
+        for style in matrix.styles:
+            rest = matrix.subset([s for s in matrix.styles if s != style])
+            held = fit_matrix(clone(est), rest)
+            total = total + row_residual(held, matrix.subset([style]))
+        rows.append((method, n, "heldout_style", total.q, total.explained_variance))
+    return rows
