@@ -16,7 +16,7 @@ import numpy as np
 
 from synergy_core.anatomy import find_joint
 from synergy_core.errors import SynergyError
-from synergy_core.motion import Motion
+from synergy_core.motion import FrameTiming, Motion
 from synergy_core.skeleton import Skeleton
 
 # marker label -> (anatomical part, side); the classic 13-dot point-light walker
@@ -38,7 +38,7 @@ class MarkerError(SynergyError, ValueError):
 
 
 @dataclass(frozen=True)
-class Markers:
+class Markers(FrameTiming):
     """Marker trajectories.
 
     Parameters
@@ -84,16 +84,6 @@ class Markers:
     @property
     def n_markers(self) -> int:
         return self.positions.shape[1]
-
-    @property
-    def duration(self) -> float:
-        """Duration in seconds, ``n_frames / fps``."""
-        return self.n_frames / self.fps
-
-    @property
-    def times(self) -> np.ndarray:
-        """Frame times in seconds, shape (F,)."""
-        return np.arange(self.n_frames) / self.fps
 
     @property
     def gaps(self) -> dict[str, int]:

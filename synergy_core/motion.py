@@ -10,8 +10,25 @@ from synergy_core.kinematics import angles_to_rotations, forward_kinematics, rot
 from synergy_core.skeleton import Skeleton
 
 
+class FrameTiming:
+    """``duration`` and ``times`` of anything sampled at ``fps`` with ``n_frames``."""
+
+    fps: float
+    n_frames: int
+
+    @property
+    def duration(self) -> float:
+        """Duration in seconds, ``n_frames / fps``."""
+        return self.n_frames / self.fps
+
+    @property
+    def times(self) -> np.ndarray:
+        """Frame times in seconds, shape (F,)."""
+        return np.arange(self.n_frames) / self.fps
+
+
 @dataclass(frozen=True)
-class Motion:
+class Motion(FrameTiming):
     """A skeletal motion: skeleton, root trajectory and local joint rotations.
 
     Coordinates are metres, y up, floor in the x-z plane.
@@ -58,16 +75,6 @@ class Motion:
     @property
     def n_frames(self) -> int:
         return self.root_positions.shape[0]
-
-    @property
-    def duration(self) -> float:
-        """Duration in seconds, ``n_frames / fps``."""
-        return self.n_frames / self.fps
-
-    @property
-    def times(self) -> np.ndarray:
-        """Frame times in seconds, shape (F,)."""
-        return np.arange(self.n_frames) / self.fps
 
     # -- derived quantities -----------------------------------------------------
     def positions(self) -> np.ndarray:

@@ -19,17 +19,10 @@ def walk_take():
     return load_dataset("walk-take", clips=["test"])["test"]
 
 
-GAIT_CLIPS = [
-    "walker/0walk_forward",
-    "walker/turn_left0",
-    "walker/turn_left1",
-    "walker/turn_right0",
-    "walker/turn_right1",
-    "humanoid3d_walk",
-    "humanoid3d_run",
-]
 
 
 @pytest.fixture(scope="session")
 def gait_clips(deepmimic):
-    return {k: deepmimic[k] for k in GAIT_CLIPS}
+    from synergy_core.demixing.learning import DEEPMIMIC_GAIT
+
+    return {k: deepmimic[k] for k in DEEPMIMIC_GAIT}

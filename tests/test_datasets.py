@@ -6,6 +6,7 @@ import pytest
 
 from synergy_core import datasets
 from synergy_core.cli import main
+from synergy_core.demixing.learning import DEEPMIMIC_GAIT
 from synergy_core.errors import DatasetError
 
 
@@ -84,12 +85,4 @@ def test_data_cycles_csv_contract(deepmimic, tmp_path):
         "turn_rate_deg_s",
         "knee_flexion_min_deg",
     ]
-    assert set(t["clip"]) == {
-        "walker/0walk_forward",
-        "walker/turn_left0",
-        "walker/turn_left1",
-        "walker/turn_right0",
-        "walker/turn_right1",
-        "humanoid3d_walk",
-        "humanoid3d_run",
-    }
+    assert set(t["clip"]) == set(DEEPMIMIC_GAIT)

@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from synergy_core.demixing.learning import DEEPMIMIC_GAIT
 from synergy_core.gait import (
     CYCLE_COLUMNS,
     angles_to_motion,
@@ -11,14 +12,7 @@ from synergy_core.gait import (
     one_shot_trial,
 )
 
-WALK_CLIPS = [
-    "walker/0walk_forward",
-    "walker/turn_left0",
-    "walker/turn_left1",
-    "walker/turn_right0",
-    "walker/turn_right1",
-    "humanoid3d_walk",
-]
+WALK_CLIPS = [c for c in DEEPMIMIC_GAIT if c != "humanoid3d_run"]
 
 
 @pytest.fixture(scope="module")
