@@ -767,6 +767,15 @@ class GeneratorCrowd(Crowd):
 
     #: Smallest gait-frequency factor: a blocked avatar marks time rather than stopping.
     MIN_SPEED_FACTOR = 0.2
+    #: ``zeta / omega0`` of the mapping :func:`synergy_core.scenario.build` gives crowd
+    #: generators. The coupling between avatars damps the out-of-phase part of the
+    #: first oscillators' motion, so the amplitude drops while they synchronise and
+    #: returns to the cycle at a rate ~ zeta a / 2. With the mapping's default 0.1 it
+    #: returns 3 times more slowly than with 0.3: on three all-to-all walkers (k = 1)
+    #: the mean scaled radius stays near 0.5-0.7 for seconds, the strides shrink
+    #: (3.4-4.8 m walked in 10 s against 9 m alone) and the turning morph, calibrated
+    #: on the full cycle, steers too weakly. 0.3 keeps it at 0.8-0.9 (5.3-8.1 m).
+    ZETA_RATIO = 0.3
 
     def __init__(self, generator, straight: str, turn_left: str, turn_right: str, **kwargs):
         kwargs.update(oscillator="vdp", body=None, turning=False)

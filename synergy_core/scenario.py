@@ -727,13 +727,18 @@ def build(scenario: Scenario) -> Crowd:
     generator = None
     vdp_a = None if scenario.oscillator == "hopf" else scenario.vdp["a"]
     if model is not None:
+        from synergy_core.mapping import SynergyMapping
         from synergy_core.synthesis import OnlineGenerator
 
+        # a stiffer limit cycle than the mapping's default: the crowd coupling pulls
+        # the amplitude down while the walkers synchronise (GeneratorCrowd.ZETA_RATIO)
+        mapping = SynergyMapping(zeta_ratio=GeneratorCrowd.ZETA_RATIO)
         generator = OnlineGenerator(
             model,
             scenario.n,
             [model.styles[s] for s in np.argmax(style_weights, axis=1)],
             1.0 / scenario.fps,
+            mapping=mapping.fit(model.sources, model.periodic),
             phase=np.concatenate(phase0) / (2 * np.pi),
             positions=np.concatenate(positions),
             headings=np.concatenate(headings),
