@@ -33,23 +33,13 @@ def test_standing_height_and_feet_on_floor(deepmimic):
         assert -0.03 < p[:, s.index(foot), 1].min() < 0.03, foot
 
 
-@pytest.mark.parametrize(
-    "clip",
-    [
-        "walker/0walk_forward",
-        "humanoid3d_spinkick",
-        "humanoid3d_backflip",
-        "humanoid3d_cartwheel",
-        "humanoid3d_getup_faceup",
-    ],
-)
-def test_angles_round_trip_and_fk(deepmimic, clip):
-    m = deepmimic[clip]
-    angles = m.angles()
-    R = angles_to_rotations(angles)
-    np.testing.assert_allclose(R, m.rotations, atol=1e-9)
-    back = Motion.from_angles(m.skeleton, m.fps, m.root_positions, angles)
-    np.testing.assert_allclose(back.positions(), m.positions(), atol=1e-9)
+def test_angles_round_trip_and_fk_on_every_clip(deepmimic):
+    for name, m in deepmimic.items():
+        angles = m.angles()
+        R = angles_to_rotations(angles)
+        np.testing.assert_allclose(R, m.rotations, atol=1e-9, err_msg=name)
+        back = Motion.from_angles(m.skeleton, m.fps, m.root_positions, angles)
+        np.testing.assert_allclose(back.positions(), m.positions(), atol=1e-9, err_msg=name)
 
 
 @pytest.mark.parametrize("clip", ["walker/0walk_forward", "walker/turn_right0", "humanoid3d_run"])
