@@ -20,9 +20,9 @@ EXTRAS="render,c3d,distributed,test"
 
 log() { printf '[bootstrap] %s\n' "$*"; }
 
-install_apt() {
+install_apt() {  # install_apt PACKAGE...: those not installed yet
   local missing=()
-  for p in "${APT_PACKAGES[@]}"; do
+  for p in "$@"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
   done
   [ ${#missing[@]} -eq 0 ] && return 0
@@ -43,14 +43,24 @@ install_apt() {
   DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}"
 }
 
-pick_python() {
+find_python() {
   for py in "${PYTHON:-}" python3.13 python3.12 python3.11 python3; do
     [ -n "$py" ] || continue
     if command -v "$py" >/dev/null 2>&1 && "$py" -c 'import sys; sys.exit(sys.version_info < (3, 11))' 2>/dev/null; then
       echo "$py"; return 0
     fi
   done
-  log "Python >= 3.11 is needed (set PYTHON=/path/to/python3.11)"; exit 1
+  return 1
+}
+
+pick_python() {
+  if find_python; then return 0; fi
+  # an older distribution (e.g. Ubuntu 22.04 ships 3.10): its python3.11 packages
+  if command -v apt-get >/dev/null && [ -z "${PYTHON:-}" ]; then
+    install_apt python3.11 python3.11-venv >&2
+    if find_python; then return 0; fi
+  fi
+  log "Python >= 3.11 is needed (set PYTHON=/path/to/python3.11)" >&2; exit 1
 }
 
 setup_venv() {
@@ -72,7 +82,7 @@ setup_venv() {
   echo "$want" > "$stamp"
 }
 
-install_apt
+install_apt "${APT_PACKAGES[@]}"
 setup_venv
 export PATH="$PWD/.venv/bin:$PATH"
 
