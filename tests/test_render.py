@@ -118,6 +118,8 @@ def test_backend_is_chosen_and_cannot_switch():
         with pytest.raises(BackendError, match="missing system packages"):
             select_platform(other)
     else:
+        import OpenGL.GL  # noqa: F401  (bound to the chosen platform, whatever ran before)
+
         with pytest.raises(BackendError, match="already imported"):
             select_platform(other)
 
