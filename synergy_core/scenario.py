@@ -57,6 +57,7 @@ import numpy as np
 
 from synergy_core.atomic import atomic_path
 from synergy_core.contraction import analyse
+from synergy_core.convergence import sync_time as convergence_sync_time
 from synergy_core.coupling import CouplingError, CouplingGraph, PeriodicDrive, adjacency
 from synergy_core.crowd import (
     Crowd,
@@ -808,16 +809,17 @@ def build(scenario: Scenario) -> Crowd:
 def sync_time(dispersion: np.ndarray, dt: float, threshold: float, hold_s: float) -> float | None:
     """Start of the final stretch with R below ``threshold`` (s), if it lasts ``hold_s``.
 
+    :func:`synergy_core.convergence.sync_time` on the step start times, with the hold.
+
     Parameters
     ----------
     dispersion : ndarray, shape (F,)
         Angular dispersion after each step (step f ends at time (f + 1) dt).
     """
-    above = np.flatnonzero(dispersion >= threshold)
-    first = 0 if len(above) == 0 else above[-1] + 1
-    if first >= len(dispersion) or (len(dispersion) - first) * dt < hold_s:
+    start = convergence_sync_time(np.arange(len(dispersion)) * dt, dispersion, threshold)
+    if np.isnan(start) or len(dispersion) * dt - start < hold_s:
         return None
-    return float(first * dt)
+    return start
 
 
 def metrics(scenario: Scenario, crowd: Crowd) -> dict:
