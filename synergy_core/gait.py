@@ -89,7 +89,10 @@ def dof_labels(skeleton: Skeleton) -> list[str]:
 
 
 def dof_angles(
-    motion: Motion, labels: list[str] | None = None, positions: np.ndarray | None = None
+    motion: Motion,
+    labels: list[str] | None = None,
+    positions: np.ndarray | None = None,
+    headings: np.ndarray | None = None,
 ) -> np.ndarray:
     """Joint angles per frame as degrees of freedom, radians, shape (F, D).
 
@@ -98,6 +101,8 @@ def dof_angles(
     motion : Motion
     labels : list of str, optional
         Which DOFs (``"joint.axis"``); default: all of :func:`dof_labels`.
+    positions, headings : ndarray, optional
+        Joint positions (F, J, 3) and :func:`heading` (F,), when already computed.
 
     Notes
     -----
@@ -105,7 +110,7 @@ def dof_angles(
     ``-heading``), so straight and turning walking share one frame of reference.
     """
     rot = motion.rotations.copy()
-    h = heading(motion, positions)
+    h = heading(motion, positions) if headings is None else headings
     rot[:, 0] = axis_angle_matrix("Y", -h) @ rot[:, 0]
     rv = unwrap_rotvec(matrix_to_rotvec(rot[:, motion.skeleton.rotating]), axis=0)
     full = rv.reshape(motion.n_frames, -1)
@@ -168,9 +173,8 @@ def _period_frames(motion: Motion, dof: np.ndarray) -> int:
     return motion.n_frames - 1 if closing < 0.5 * np.median(steps) else motion.n_frames
 
 
-def _zeni_signal(motion: Motion, positions: np.ndarray, side: str) -> np.ndarray:
-    """Heel position in front of the pelvis along the heading, metres, (F,)."""
-    h = heading(motion, positions)
+def _zeni_signal(motion: Motion, positions: np.ndarray, h: np.ndarray, side: str) -> np.ndarray:
+    """Heel position in front of the pelvis along the heading ``h`` (F,), metres, (F,)."""
     fwd = np.stack([np.cos(h), np.zeros_like(h), -np.sin(h)], axis=1)
     rel = positions[:, _heel(motion.skeleton, side)] - positions[:, 0]
     return np.sum(rel * fwd, axis=1)
@@ -207,6 +211,7 @@ def detect_cycles(
     positions: np.ndarray | None = None,
     min_period_s: float = 0.5,
     max_period_s: float = 2.0,
+    headings: np.ndarray | None = None,
 ) -> list[tuple[int, int]]:
     """Gait cycles as (start_frame, stop_frame), heel strike to heel strike.
 
@@ -222,23 +227,21 @@ def detect_cycles(
     the heels in anti-phase. Dance, crawl, cartwheel, punch or kick clips give none.
     """
     p = motion.positions() if positions is None else positions
-    h = heading(motion, p)
-    z = _zeni_signal(motion, p, side)
-    other = "left" if side == "right" else "right"
-    z_other = _zeni_signal(motion, p, other)
+    h = heading(motion, p) if headings is None else headings
+    z = _zeni_signal(motion, p, h, side)
+    z_other = _zeni_signal(motion, p, h, "left" if side == "right" else "right")
     if _is_cyclic(motion):
         speed, progress = _progress(motion, h, 0, motion.n_frames - 1)
         anti = np.corrcoef(z, z_other)[0, 1] < MAX_FOOT_CORRELATION
         upright = _upright(motion, p, 0, motion.n_frames)
         if not (anti and upright and speed >= MIN_SPEED_M_S and progress >= MIN_PROGRESS):
             return []
-        P = _period_frames(motion, dof_angles(motion, positions=p))
+        P = _period_frames(motion, dof_angles(motion, positions=p, headings=h))
         return [(int(np.argmax(z[:P])), int(np.argmax(z[:P])) + P)]
     fps = motion.fps
     strikes, _ = find_peaks(z, distance=max(1, int(0.8 * min_period_s * fps)), prominence=0.05)
-    other = "left" if side == "right" else "right"
     other_strikes, _ = find_peaks(
-        _zeni_signal(motion, p, other),
+        z_other,
         distance=max(1, int(0.8 * min_period_s * fps)),
         prominence=0.05,
     )
@@ -348,13 +351,13 @@ CYCLE_COLUMNS = [
 def _clip_cycles(clip: str, motion: Motion, T: int, side: str) -> tuple[list[dict], list]:
     """Measured rows and resampled DOF arrays (T, D_all) of one clip's cycles."""
     p = motion.positions()
-    dof = dof_angles(motion, positions=p)
     h = heading(motion, p)
+    dof = dof_angles(motion, positions=p, headings=h)
     knee = knee_flexion_deg(motion)
     cyclic = _is_cyclic(motion)
     P = _period_frames(motion, dof) if cyclic else None
     rows, arrays = [], []
-    for a, b in detect_cycles(motion, side, positions=p):
+    for a, b in detect_cycles(motion, side, positions=p, headings=h):
         period = (b - a) / motion.fps
         if cyclic:
             # one cycle: displacement and turn are the clip's trend per frame times P
