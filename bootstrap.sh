@@ -15,8 +15,9 @@ cd "$(dirname "$0")"
 
 ACTION="${1:-main}"
 shift || true
-APT_PACKAGES=(python3 python3-venv python3-pip libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libosmesa6)
-EXTRAS="render,c3d,distributed,test"
+APT_PACKAGES=(python3 python3-venv python3-pip libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libosmesa6
+              xvfb xdotool libportaudio2 libjack-jackd2-0)
+EXTRAS="render,c3d,distributed,experiments,analysis,test"
 
 log() { printf '[bootstrap] %s\n' "$*"; }
 
