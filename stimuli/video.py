@@ -1,22 +1,34 @@
 """Video output: MP4 (H.264 through imageio-ffmpeg's bundled ffmpeg) and PNG sequences.
 
-Every file is written under a temporary name in its own folder and renamed when
-complete, so no half-written file ever carries a final name. The encoder runs
+Every file is written under a temporary name in its own folder, checked (encoder exit
+status, size, read-back of the first and last frame: :mod:`stimuli.outputs`) and
+renamed, so no half-written or broken file ever carries a final name. The encoder runs
 single-threaded with bit-exact flags and no metadata, so identical frames give
 identical bytes with the same ffmpeg build; decoded frames are identical always.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
-import os
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from synergy_core.atomic import atomic_path
+from stimuli.outputs import (
+    FrameEnds,
+    OutputError,
+    discard,
+    encode_mp4,
+    exact_rate,
+    os_error,
+    publish,
+    temporary_beside,
+    verify_mp4,
+    verify_png_sequence,
+)
 from synergy_core.errors import SynergyError, require
 
 #: Permissions of written stimuli (the temporary file is private until renamed).
@@ -69,7 +81,7 @@ def _check_frame(frame: np.ndarray, size: tuple[int, int] | None, index: int) ->
 def write_mp4(
     frames: Iterable[np.ndarray], path: str | Path, fps: float, crf: int = 18
 ) -> VideoInfo:
-    """Encode frames as H.264 MP4 (yuv420p), atomically.
+    """Encode frames as H.264 MP4 (yuv420p): temporary name, checked, renamed.
 
     Parameters
     ----------
@@ -78,95 +90,106 @@ def write_mp4(
     path : path-like
         Output file, ``.mp4``.
     fps : float
-        Frame rate, Hz; the file holds exactly as many frames as given, each
-        ``1 / fps`` seconds long.
+        Frame rate, Hz, stored exactly (:func:`stimuli.outputs.exact_rate`); the file
+        holds exactly as many frames as given, each ``1 / fps`` seconds long.
     crf : int
         x264 constant rate factor (0 = lossless luma, 18 = visually lossless).
 
     Returns
     -------
     VideoInfo
+
+    Raises
+    ------
+    VideoError
+        Bad frames.
+    stimuli.outputs.OutputError
+        A frame rate that cannot be stored, an encoder failure or a file that does not
+        decode to the frames given (:func:`stimuli.outputs.verify_mp4`).
     """
-    iio_ffmpeg = require("imageio_ffmpeg", "render", "Writing MP4 video")
-    path = Path(path)
-    if not fps > 0:
-        raise VideoError(f"fps must be positive, got {fps}")
+    return _published(write_video_temp(frames, Path(path), fps, crf), Path(path))
+
+
+def write_png_sequence(frames: Iterable[np.ndarray], folder: str | Path, fps: float) -> VideoInfo:
+    """Write frames as ``frame_000000.png`` ... into a folder: temporary folder, checked, renamed.
+
+    An existing folder is replaced only if it holds nothing but PNG frames
+    (:func:`stimuli.outputs.claim`). The SHA-256 covers all files.
+    """
+    return _published(write_video_temp(frames, Path(folder), fps), Path(folder))
+
+
+def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float) -> VideoInfo:
+    """MP4 for a ``.mp4`` path, else a PNG sequence folder."""
+    return _published(write_video_temp(frames, Path(path), fps), Path(path))
+
+
+def write_video_temp(
+    frames: Iterable[np.ndarray], path: Path, fps: float, crf: int = 18
+) -> VideoInfo:
+    """Write and check a video under a hidden temporary name beside ``path``.
+
+    The returned info's ``path`` is the temporary (``.NAME.XXXX``); the caller renames
+    it with :func:`stimuli.outputs.publish` (a batch does so in its parent process, so
+    that a file under a final name is always one the manifest lists). On any error or
+    interruption the temporary is removed.
+    """
+    mp4 = path.suffix.lower() == ".mp4"
+    rate = exact_rate(fps) if mp4 else None
+    if not (np.isfinite(fps) and fps > 0):
+        raise VideoError(f"{path}: fps must be a positive number, got {fps!r}")
     iterator = iter(frames)
     first = next(iterator, None)
     if first is None:
         raise VideoError(f"{path}: no frames to write")
     size = _check_frame(first, None, 0)
-    if size[0] % 2 or size[1] % 2:
+    if mp4 and (size[0] % 2 or size[1] % 2):
         raise VideoError(f"{path}: H.264 needs even width and height, got {size[1]}x{size[0]}")
-    count = 0
-    with atomic_path(path) as tmp:
-        writer = iio_ffmpeg.write_frames(
-            str(tmp),
-            (size[1], size[0]),
-            fps=fps,
-            codec="libx264",
-            pix_fmt_in="rgb24",
-            pix_fmt_out="yuv420p",
-            macro_block_size=1,
-            ffmpeg_log_level="error",
-            output_params=[
-                "-crf", str(crf), "-preset", "medium", "-threads", "1",
-                "-x264-params", "threads=1:lookahead-threads=1",
-                "-fflags", "+bitexact", "-flags:v", "+bitexact", "-map_metadata", "-1",
-                "-movflags", "+faststart",
-            ],
-        )  # fmt: skip
-        writer.send(None)
-        try:
-            frame = first
-            while frame is not None:
-                _check_frame(frame, size, count)
-                writer.send(np.ascontiguousarray(frame))
-                count += 1
-                frame = next(iterator, None)
-        finally:
-            writer.close()
-        os.chmod(tmp, FILE_MODE)
-    return VideoInfo(path, count, float(fps), size[1], size[0], sha256_of(path))
+
+    def checked():
+        yield first
+        for i, frame in enumerate(iterator, start=1):
+            _check_frame(frame, size, i)
+            yield frame
+
+    ends = FrameEnds(checked())
+    tmp = temporary_beside(path, folder=not mp4)
+    try:
+        if mp4:
+            count = encode_mp4(iter(ends), tmp, size, rate, crf, label=path)
+            verify_mp4(tmp, count, rate, ends.first, ends.last, label=path)
+        else:
+            count = _encode_png(iter(ends), tmp)
+            verify_png_sequence(tmp, count, ends.first, ends.last, label=path)
+        digest = sha256_of(tmp)
+    except OutputError:
+        discard(tmp)
+        raise
+    except OSError as err:
+        discard(tmp)
+        raise os_error(err, path) from None
+    except BaseException:
+        discard(tmp)
+        raise
+    return VideoInfo(tmp, count, float(fps), size[1], size[0], digest)
 
 
-def write_png_sequence(frames: Iterable[np.ndarray], folder: str | Path, fps: float) -> VideoInfo:
-    """Write frames as ``frame_000000.png`` ... into a new folder, atomically.
-
-    The frames go to a temporary folder beside ``folder`` that is renamed when all
-    are written. An existing ``folder`` is replaced. The SHA-256 covers all files.
-    """
-    import shutil
-    import tempfile
-
+def _encode_png(frames: Iterable[np.ndarray], folder: Path) -> int:
     from PIL import Image
 
-    folder = Path(folder)
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}."))
-    size = None
     count = 0
+    for count, frame in enumerate(frames, start=1):
+        Image.fromarray(frame).save(folder / f"frame_{count - 1:06d}.png", optimize=False)
+    return count
+
+
+def _published(info: VideoInfo, path: Path) -> VideoInfo:
     try:
-        for count, frame in enumerate(frames, start=1):
-            size = _check_frame(frame, size, count - 1)
-            Image.fromarray(frame).save(tmp / f"frame_{count - 1:06d}.png", optimize=False)
-        if count == 0:
-            raise VideoError(f"{folder}: no frames to write")
-        os.chmod(tmp, 0o755)
-        if folder.exists():
-            shutil.rmtree(folder)
-        os.replace(tmp, folder)
+        publish(info.path, path, 0o755 if info.path.is_dir() else FILE_MODE)
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        discard(info.path)
         raise
-    return VideoInfo(folder, count, float(fps), size[1], size[0], sha256_of(folder))
-
-
-def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float) -> VideoInfo:
-    """MP4 for a ``.mp4`` path, else a PNG sequence folder."""
-    if Path(path).suffix.lower() == ".mp4":
-        return write_mp4(frames, path, fps)
-    return write_png_sequence(frames, path, fps)
+    return dataclasses.replace(info, path=path)
 
 
 def read_video(path: str | Path) -> tuple[np.ndarray, float]:

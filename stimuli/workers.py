@@ -1,0 +1,119 @@
+"""Worker processes that stop when asked, clean up, and never outlive their parent.
+
+- :class:`WorkerPool` runs tasks in spawned processes. On an interruption
+  (:meth:`WorkerPool.stop`) queued tasks are cancelled and running workers get SIGTERM,
+  which in a worker raises :class:`SystemExit` where it is, so every ``finally`` and
+  ``except BaseException`` clean-up (temporary files, the ffmpeg child) runs; a worker
+  that has not exited after a grace period is killed.
+- Workers ignore SIGINT: a Ctrl-C reaches the whole process group, and the parent,
+  not each worker, decides what to keep.
+- Each worker asks the kernel for SIGTERM when its parent dies
+  (``prctl(PR_SET_PDEATHSIG)``, Linux), so a SIGKILLed batch leaves no worker running.
+- :func:`sigterm_as_interrupt` makes SIGTERM in the parent behave like Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import ctypes
+import multiprocessing
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+
+#: Seconds a worker has, after SIGTERM, to clean up before it is killed.
+GRACE_S = 5.0
+_PR_SET_PDEATHSIG = 1
+
+
+def _raise_exit(signum: int, frame) -> None:
+    raise SystemExit(128 + signum)
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Ask for SIGTERM when the parent dies; exit now if it already has."""
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    if os.getppid() != parent_pid:  # the parent died before prctl took effect
+        os._exit(128 + signal.SIGTERM)
+
+
+def worker_init(parent_pid: int) -> None:
+    """Initializer of every worker process (signals as described in the module text)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _raise_exit)
+    _die_with_parent(parent_pid)
+
+
+def _call(fn: Callable, *args):
+    """Run one task; a SIGTERM during it ends the worker once clean-up has run."""
+    try:
+        return fn(*args)
+    except SystemExit as stop:
+        os._exit(stop.code if isinstance(stop.code, int) else 1)
+
+
+class WorkerPool:
+    """A process pool whose workers can be stopped within seconds.
+
+    Parameters
+    ----------
+    jobs : int
+        Number of worker processes.
+    """
+
+    def __init__(self, jobs: int) -> None:
+        ctx = multiprocessing.get_context("spawn")  # no OpenGL state is inherited by fork
+        self._pool = cf.ProcessPoolExecutor(
+            max_workers=jobs, mp_context=ctx, initializer=worker_init, initargs=(os.getpid(),)
+        )
+
+    def submit(self, fn: Callable, *args) -> cf.Future:
+        """Run ``fn(*args)`` in a worker."""
+        return self._pool.submit(_call, fn, *args)
+
+    def stop(self, grace_s: float = GRACE_S) -> None:
+        """Cancel queued tasks, SIGTERM running workers, kill those left after ``grace_s``."""
+        # the executor's own process table (as Python 3.14's terminate_workers uses it)
+        processes = list((self._pool._processes or {}).values())
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        for p in processes:
+            if p.is_alive():
+                p.terminate()
+        deadline = time.monotonic() + grace_s
+        for p in processes:
+            p.join(max(0.0, deadline - time.monotonic()))
+            if p.is_alive():
+                p.kill()
+                p.join()
+
+    def __enter__(self) -> WorkerPool:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self._pool.shutdown(wait=True)
+        else:
+            self.stop()
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """While the block runs, SIGTERM raises :class:`KeyboardInterrupt` (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, frame) -> None:
+        raise KeyboardInterrupt(f"stopped by {signal.Signals(signum).name}")
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
