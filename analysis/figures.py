@@ -1,0 +1,129 @@
+"""Figures of the analysis, each written as PNG and SVG (atomically).
+
+Ratings by condition with intervals, psychometric curves with the data, the
+Bradley-Terry scale, and the convergence rates and slopes against the theory in the
+style of the thesis's figure 6.11 (a: rate vs k; b: slope d rate / dk vs N).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from synergy_core.atomic import atomic_path
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save(fig, folder: Path, stem: str) -> list[Path]:
+    """Write ``stem.png`` (120 dpi) and ``stem.svg`` into ``folder``; close the figure."""
+    plt = _plt()
+    fig.tight_layout()
+    paths = []
+    for ext in ("png", "svg"):
+        path = Path(folder) / f"{stem}.{ext}"
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format=ext, dpi=120)
+        paths.append(path)
+    plt.close(fig)
+    return paths
+
+
+def ratings(summary: pd.DataFrame, rows: pd.DataFrame, folder: Path) -> list[Path]:
+    """Mean rating per condition with its 95 % bootstrap interval, participants' means."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    x = np.arange(len(summary))
+    per = rows.groupby(["condition", "participant"], observed=True)["rating"].mean()
+    for i, cond in enumerate(summary["condition"]):
+        vals = per.loc[cond].to_numpy() if cond in per.index.get_level_values(0) else []
+        jitter = np.linspace(-0.15, 0.15, len(vals)) if len(vals) else []
+        ax.plot(i + np.asarray(jitter), vals, ".", color="0.7", ms=5, zorder=1)
+    err = np.vstack([summary["mean"] - summary["ci_low"], summary["ci_high"] - summary["mean"]])
+    ax.errorbar(x, summary["mean"], yerr=err, fmt="o", color="C0", capsize=4, zorder=2,
+                label="mean, 95 % bootstrap CI")
+    ax.set(xticks=x, xticklabels=summary["condition"], ylim=(1, 7), ylabel="rating (1-7)",
+           title="naturalness ratings by condition")
+    ax.legend(fontsize=7, loc="lower left")
+    return save(fig, folder, "ratings")
+
+
+def psychometric(table: pd.DataFrame, fits: dict, folder: Path) -> list[Path]:
+    """Pooled and per-participant psychometric curves with the binned data."""
+    plt = _plt()
+    conds = list(dict.fromkeys(table["condition"]))
+    fig, axes = plt.subplots(1, len(conds), figsize=(4.5 * len(conds), 3.5), squeeze=False)
+    for ax, cond in zip(axes[0], conds, strict=True):
+        keys = [k for k in fits if k[1] == cond]
+        for key in keys:
+            res, x, k = fits[key]
+            pooled = key[0] == "pooled" or len(keys) == 1
+            grid = np.linspace(x.min(), x.max(), 200)
+            p = res.proportion_correct(grid)
+            ax.plot(grid, p, color="C0" if pooled else "0.75", lw=2 if pooled else 0.8,
+                    zorder=3 if pooled else 1, label="pooled fit" if pooled else None)
+            if pooled:
+                levels = np.unique(x)
+                pc = [k[x == v].mean() for v in levels]
+                n = [(x == v).sum() for v in levels]
+                ax.scatter(levels, pc, s=8 + 40 * np.asarray(n) / max(n), color="k", zorder=4,
+                           label="data (size ~ trials)")
+                row = table[(table["participant"] == key[0]) & (table["condition"] == cond)]
+                if len(row):
+                    r = row.iloc[0]
+                    xerr = [[r["threshold"] - r["ci_low"]], [r["ci_high"] - r["threshold"]]]
+                    ax.errorbar([r["threshold"]], [0.5 + (0.5 - r["lapse"]) / 2], xerr=xerr,
+                                fmt="s", color="C3", capsize=3, zorder=5,
+                                label="threshold, 95 % CI")
+        ax.set(xlabel="intensity", ylabel="proportion correct", ylim=(0.35, 1.02),
+               title=f"psychometric function ({cond})")
+        ax.legend(fontsize=7, loc="lower right")
+    return save(fig, folder, "psychometric")
+
+
+def bradley_terry(table: pd.DataFrame, folder: Path) -> list[Path]:
+    """Bradley-Terry scale values with 95 % intervals."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    y = np.arange(len(table))[::-1]
+    err = np.vstack([table["scale"] - table["ci_low"], table["ci_high"] - table["scale"]])
+    ax.errorbar(table["scale"], y, xerr=err, fmt="o", capsize=4)
+    ax.axvline(0, color="0.6", lw=0.8)
+    ax.set(yticks=y, yticklabels=table["condition"], xlabel="scale value log p (vs reference)",
+           title="Bradley-Terry scale")
+    return save(fig, folder, "bradley_terry")
+
+
+def convergence(rates: pd.DataFrame, table: pd.DataFrame, folder: Path) -> list[Path]:
+    """Thesis figure 6.11: (a) rate vs k at the median N, (b) slope vs N with intervals."""
+    plt = _plt()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
+    ns = np.sort(rates["n"].unique())
+    n_fig = int(ns[len(ns) // 2])
+    for i, topology in enumerate(dict.fromkeys(table["topology"])):
+        c = f"C{i}"
+        sel = rates[(rates["topology"] == topology) & (rates["n"] == n_fig)].sort_values("k")
+        a.plot(sel["k"], sel["rate_measured"], "*", color=c, ms=9, label=f"{topology} simulated")
+        a.plot(sel["k"], sel["rate_theory"], "--", color=c, label=f"{topology} bound k lambda2 - 1")
+        if "rate_linear" in sel:
+            a.plot(sel["k"], sel["rate_linear"], ":", color=c, label=f"{topology} linear k lambda2")
+        t = table[table["topology"] == topology].sort_values("n")
+        b.plot(t["n"], t["slope_theory"], "--", color=c, label=f"{topology} theory lambda2")
+        err = np.vstack([t["slope_measured"] - t["ci_low"], t["ci_high"] - t["slope_measured"]])
+        b.errorbar(t["n"], t["slope_measured"], yerr=np.nan_to_num(err), fmt="*", color=c, ms=8,
+                   capsize=3, label=f"{topology} simulated, 95 % CI")
+    a.set(title=f"(a) convergence rate, N = {n_fig}", xlabel="coupling k (1/s)",
+          ylabel="rate (1/s)")
+    b.set(title="(b) slope d rate / dk", xlabel="N", ylabel="slope", yscale="log")
+    a.legend(fontsize=7)
+    b.legend(fontsize=7)
+    return save(fig, folder, "convergence")

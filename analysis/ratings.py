@@ -1,0 +1,229 @@
+"""Naturalness ratings (1..7): summaries, crossed mixed model, ordinal model, contrasts.
+
+DESIGN.md 8: the linear mixed model ``rating ~ condition + (1 | participant) +
+(1 | stimulus)`` with crossed random effects (statsmodels MixedLM with one group and
+variance components, ``vc_formula``), the cumulative-logit model
+``P(R <= j) = logistic(theta_j - x beta)`` (statsmodels OrderedModel) as the check
+that conclusions do not hang on treating 1..7 as interval data, and pairwise contrasts
+between conditions with Holm's correction and Hedges' g (pingouin).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from analysis.errors import AnalysisError
+
+#: Columns of every model table (``models.csv``).
+MODEL_COLUMNS = ["model", "term", "estimate", "se", "ci_low", "ci_high", "p"]
+
+
+def rating_table(data: pd.DataFrame, factor: str) -> pd.DataFrame:
+    """Rating trials with a numeric ``rating`` and a ``condition`` column.
+
+    Raises
+    ------
+    AnalysisError
+        No rating trials, ratings outside 1..7, an unknown factor or one with fewer
+        than two levels present.
+    """
+    rows = data[data["response_kind"] == "rating"].copy()
+    if rows.empty:
+        raise AnalysisError("no rating trials in these sessions")
+    if factor not in rows.columns:
+        raise AnalysisError(f"--factor: {factor!r} is not a column of the sessions")
+    rows["rating"] = pd.to_numeric(rows["response"], errors="coerce")
+    bad = rows["response"].notna() & (rows["rating"].isna() | ~rows["rating"].between(1, 7))
+    if bad.any():
+        r = rows[bad].iloc[0]
+        raise AnalysisError(
+            f"{r['source_file']}: trial {int(r['trial'])} has rating {r['response']!r}; "
+            "expected 1..7"
+        )
+    rows = rows.dropna(subset=["rating"])
+    present = rows[factor].astype("category").cat.remove_unused_categories()
+    if len(present.cat.categories) < 2:
+        levels = list(present.cat.categories)
+        raise AnalysisError(
+            f"factor {factor!r} has one level ({', '.join(map(str, levels)) or 'none'}) "
+            "among the analysed trials: there is nothing to compare"
+        )
+    rows["condition"] = present
+    return rows
+
+
+def summarise(rows: pd.DataFrame, n_boot: int = 2000, seed: int = 0) -> pd.DataFrame:
+    """Per-condition mean rating with a 95 % bootstrap interval over participants.
+
+    The interval is the BCa bootstrap (scipy.stats.bootstrap) of the mean of the
+    participants' condition means, so it reflects between-participant variation.
+
+    Returns
+    -------
+    DataFrame
+        ``condition``, ``n`` (trials), ``mean`` (of the trials), ``ci_low``, ``ci_high``,
+        ``n_participants``.
+    """
+    out = []
+    rng = np.random.default_rng(seed)
+    for cond, group in rows.groupby("condition", observed=True, sort=True):
+        per = group.groupby("participant", observed=True)["rating"].mean().to_numpy()
+        if len(per) >= 2 and np.ptp(per) > 0:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                ci = stats.bootstrap((per,), np.mean, n_resamples=n_boot, method="BCa",
+                                     random_state=rng).confidence_interval
+            lo, hi = float(ci.low), float(ci.high)
+        else:
+            lo = hi = float(per.mean()) if len(per) and np.ptp(per) == 0 else float("nan")
+        out.append({"condition": str(cond), "n": len(group), "mean": group["rating"].mean(),
+                    "ci_low": lo, "ci_high": hi, "n_participants": len(per)})
+    return pd.DataFrame(out)
+
+
+def mixed_model(rows: pd.DataFrame, reference: str | None = None):
+    """Fit the crossed random-effects model by REML (statsmodels MixedLM).
+
+    ``rating ~ C(condition) + (1 | participant) + (1 | stimulus)``: one group holding
+    every row, no group-level random effect (``re_formula="0"``) and the two crossed
+    effects as variance components.
+
+    Returns
+    -------
+    statsmodels MixedLMResults
+    """
+    import statsmodels.formula.api as smf
+
+    ref = reference if reference is not None else str(rows["condition"].cat.categories[0])
+    data = rows.assign(condition=rows["condition"].astype(str),
+                       participant=rows["participant"].astype(str),
+                       stimulus=rows["stimulus"].astype(str))
+    formula = f"rating ~ C(condition, Treatment({ref!r}))"
+    vc = {"participant": "0 + C(participant)"}
+    if data["stimulus"].nunique() > 1:
+        vc["stimulus"] = "0 + C(stimulus)"
+    model = smf.mixedlm(formula, data, groups=np.ones(len(data)), re_formula="0",
+                        vc_formula=vc)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return model.fit(reml=True)
+
+
+def _term(name: str) -> str:
+    """``C(condition, Treatment('a'))[T.b]`` -> ``condition[b]``."""
+    if "[T." in name:
+        return "condition[" + name.split("[T.", 1)[1]
+    return name
+
+
+def mixed_table(result) -> pd.DataFrame:
+    """Fixed effects (Wald intervals) and variance components of :func:`mixed_model`."""
+    fe = result.fe_params.index
+    ci = result.conf_int().loc[fe]
+    rows = [
+        {"model": "lmm", "term": _term(t), "estimate": result.fe_params[t],
+         "se": result.bse[t], "ci_low": ci.loc[t, 0], "ci_high": ci.loc[t, 1],
+         "p": result.pvalues[t]}
+        for t in fe
+    ]
+    names = result.model.exog_vc.names
+    for name, var in zip(names, np.atleast_1d(result.vcomp), strict=True):
+        rows.append({"model": "lmm", "term": f"var({name})", "estimate": float(var)})
+    rows.append({"model": "lmm", "term": "var(residual)", "estimate": float(result.scale)})
+    return pd.DataFrame(rows, columns=MODEL_COLUMNS)
+
+
+def condition_test(result) -> tuple[float, float, int]:
+    """Omnibus Wald test that every condition effect is 0: (chi2, p, df)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        terms = result.wald_test_terms(scalar=True).table
+    row = terms.loc[[i for i in terms.index if i.startswith("C(condition")][0]]
+    return float(row["statistic"]), float(row["pvalue"]), int(row["df_constraint"])
+
+
+def ordinal_model(rows: pd.DataFrame) -> pd.DataFrame:
+    """Cumulative-logit model of the ratings (statsmodels OrderedModel).
+
+    Returns
+    -------
+    DataFrame
+        :data:`MODEL_COLUMNS` with ``model = "ordinal"``: condition effects
+        (log-odds of a higher rating against the first condition) and the cut points
+        (the first as is, the rest as statsmodels' log increments).
+    """
+    from statsmodels.miscmodels.ordinal_model import OrderedModel
+
+    cond = rows["condition"].cat.remove_unused_categories()
+    exog = pd.get_dummies(cond, drop_first=True, dtype=float)
+    exog.columns = [f"condition[{c}]" for c in exog.columns]
+    levels = np.sort(rows["rating"].unique())
+    endog = pd.Categorical(rows["rating"].to_numpy(), categories=levels, ordered=True)
+    model = OrderedModel(endog, exog.to_numpy(), distr="logit")
+    model.exog_names[:] = list(exog.columns)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = model.fit(method="bfgs", disp=False, maxiter=500)
+    if not res.mle_retvals.get("converged", True):
+        raise AnalysisError("the ordinal model did not converge (too few ratings per level?)")
+    ci = np.asarray(res.conf_int())
+    names = list(exog.columns) + [f"cut {a:g}|{b:g}" for a, b in zip(levels[:-1], levels[1:],
+                                                                     strict=True)]
+    return pd.DataFrame(
+        {"model": "ordinal", "term": names, "estimate": np.asarray(res.params),
+         "se": np.asarray(res.bse), "ci_low": ci[:, 0], "ci_high": ci[:, 1],
+         "p": np.asarray(res.pvalues)}
+    )
+
+
+def contrasts(rows: pd.DataFrame) -> pd.DataFrame:
+    """Pairwise contrasts between conditions, Holm-corrected, with Hedges' g (pingouin).
+
+    Conditions that every participant saw are compared within participants (paired
+    t-tests on the participants' condition means); otherwise between participants.
+
+    Returns
+    -------
+    DataFrame
+        ``a``, ``b``, ``t``, ``dof``, ``p_unc``, ``p_holm``, ``hedges``, ``design``.
+    """
+    import pingouin as pg
+
+    means = (rows.groupby(["participant", "condition"], observed=True)["rating"].mean()
+             .reset_index())
+    means["condition"] = means["condition"].astype(str)
+    means["participant"] = means["participant"].astype(str)
+    counts = means.groupby("participant")["condition"].nunique()
+    within = bool((counts == means["condition"].nunique()).all())
+    kwargs = {"within": "condition", "subject": "participant"} if within else {
+        "between": "condition"}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = pg.pairwise_tests(data=means, dv="rating", padjust="holm", effsize="hedges",
+                                **kwargs)
+    p_corr = "p_corr" if "p_corr" in res.columns else "p-corr"
+    p_unc = "p_unc" if "p_unc" in res.columns else "p-unc"
+    return pd.DataFrame({
+        "a": res["A"], "b": res["B"], "t": res["T"], "dof": res["dof"],
+        "p_unc": res[p_unc], "p_holm": res[p_corr], "hedges": res["hedges"],
+        "design": "within" if within else "between",
+    })
+
+
+def true_rating_means(observer: dict, levels: list[str]) -> dict[str, float]:
+    """Expected rating per condition of the simulated observer (DESIGN.md 7).
+
+    With ``r* = mu_c + u + v + e`` all normal, the rating is 1 + the number of cut
+    points below r*, so ``E[R | c] = 1 + sum_j Phi((mu_c - theta_j) / sigma)`` with
+    ``sigma^2 = sd_participant^2 + sd_stimulus^2 + sd_noise^2``: the population value
+    that the mixed model's condition effects estimate on the 1..7 scale.
+    """
+    r = observer["rating"]
+    sigma = float(np.sqrt(r["sd_participant"] ** 2 + r["sd_stimulus"] ** 2 + r["sd_noise"] ** 2))
+    cuts = np.asarray(r["cutpoints"], dtype=float)
+    return {lv: float(1 + stats.norm.cdf((float(r["means"][lv]) - cuts) / sigma).sum())
+            for lv in levels}

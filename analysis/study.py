@@ -1,0 +1,140 @@
+"""One study end to end: load, exclude, model every task present, write tables and figures.
+
+``analyse(PATH, OUT)`` is what ``synergy analyze PATH --out DIR`` runs. It writes (the
+issue's output contract) ``trials.csv`` (every trial with ``excluded`` and
+``exclusion_reason``), ``ratings_summary.csv``, ``models.csv``, ``contrasts.csv``,
+``psychometric.csv``, ``detection.csv``, ``bradley_terry.csv`` for the tasks present,
+``exclusions.csv``, ``figures/*.png|svg`` and ``report.html``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+
+from analysis import choices, exclusions, figures, paired, ratings
+from analysis.errors import AnalysisError
+from analysis.io import SessionInfo, load_sessions
+from synergy_core.atomic import atomic_path
+
+
+@dataclass
+class StudyResult:
+    """Everything one analysis produced (tables by file stem, texts for the report)."""
+
+    out: Path
+    infos: list[SessionInfo]
+    trials: pd.DataFrame
+    tables: dict[str, pd.DataFrame] = field(default_factory=dict)
+    model_texts: dict[str, str] = field(default_factory=dict)
+    headlines: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    figures: list[Path] = field(default_factory=list)
+    rules: exclusions.ExclusionRules = field(default_factory=exclusions.ExclusionRules)
+    seconds: float = 0.0
+
+
+def write_csv(df: pd.DataFrame, path: Path) -> Path:
+    """Write a table atomically (temporary name, then rename)."""
+    with atomic_path(path) as tmp:
+        df.to_csv(tmp, index=False)
+    return path
+
+
+def rating_factor(infos: list[SessionInfo], requested: str | None) -> str:
+    """The factor whose levels are the rating conditions.
+
+    ``requested`` if given; else the simulated observer's ``rating.factor``; else the
+    first design factor with at least two levels.
+    """
+    factors = infos[0].factors
+    if requested is not None:
+        if requested not in factors:
+            raise AnalysisError(f"--factor {requested!r}: design factors are {list(factors)}")
+        return requested
+    observed = ((infos[0].observer or {}).get("rating") or {}).get("factor")
+    if observed and observed in factors:
+        return observed
+    for name, levels in factors.items():
+        if len(levels) >= 2:
+            return name
+    name, levels = next(iter(factors.items()))
+    raise AnalysisError(f"factor {name!r} has one level ({levels}): there is nothing to compare")
+
+
+def analyse(
+    path: str | Path, out: str | Path, rules: exclusions.ExclusionRules | None = None,
+    factor: str | None = None, manifest: str | Path | None = None,
+) -> StudyResult:
+    """Analyse every session under ``path`` and write the results into ``out``."""
+    t0 = time.perf_counter()
+    data, infos = load_sessions(path, manifest=manifest, with_info=True)
+    rules = rules or exclusions.ExclusionRules()
+    marked = exclusions.apply(data, rules)
+    out = Path(out)
+    fig_dir = out / "figures"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    res = StudyResult(out=out, infos=infos, trials=marked, rules=rules)
+    res.notes += [i.cut for i in infos if i.cut]
+    res.tables["exclusions"] = exclusions.summary(marked)
+    kept = exclusions.kept(marked)
+    kinds = set(kept["response_kind"])
+    target = infos[0].target()
+    models = []
+    if "rating" in kinds:
+        rows = ratings.rating_table(kept, rating_factor(infos, factor))
+        summary = ratings.summarise(rows)
+        res.tables["ratings_summary"] = summary[["condition", "n", "mean", "ci_low", "ci_high"]]
+        lmm = ratings.mixed_model(rows)
+        models.append(ratings.mixed_table(lmm))
+        chi2, p, df = ratings.condition_test(lmm)
+        res.model_texts["Linear mixed model (crossed participant + stimulus)"] = str(lmm.summary())
+        res.model_texts["LMM Wald test of condition"] = f"chi2({df}) = {chi2:.3f}, p = {p:.3g}"
+        ordinal = ratings.ordinal_model(rows)
+        models.append(ordinal)
+        res.tables["contrasts"] = ratings.contrasts(rows)
+        res.figures += figures.ratings(summary, rows, fig_dir)
+        ref = str(rows["condition"].cat.categories[0])
+        res.headlines.append(
+            "ratings: " + ", ".join(f"{r.condition} {r.mean:.2f} [{r.ci_low:.2f}, {r.ci_high:.2f}]"
+                                    for r in summary.itertuples())
+            + f"; LMM condition effect chi2({df}) = {chi2:.2f}, p = {p:.3g} (reference {ref})"
+        )
+    if kinds & {"yesno", "2afc"}:
+        det = choices.detection(kept, target)
+        res.tables["detection"] = det
+        res.headlines += choices.verdicts(det)
+    intensity = infos[0].intensity()
+    forced = choices.choice_trials(kept)
+    if not forced.empty and intensity is not None:
+        sigmoid = ((infos[0].observer or {}).get("choice") or {}).get("sigmoid", "logistic")
+        table, fits = choices.psychometric(forced, intensity, sigmoid)
+        res.tables["psychometric"] = table
+        res.figures += figures.psychometric(table, fits, fig_dir)
+        pooled = table[table["participant"].isin([choices.POOLED])]
+        r = (pooled if len(pooled) else table).iloc[0]
+        res.headlines.append(
+            f"psychometric ({intensity}, pooled): threshold {r['threshold']:.3g} "
+            f"[{r['ci_low']:.3g}, {r['ci_high']:.3g}], slope {r['slope']:.3g}"
+        )
+    if not forced.empty and (target is not None or {"option_a", "option_b"} <= set(kept.columns)):
+        bt = paired.bradley_terry(paired.comparisons(kept, target),
+                                  reference=target[1] if target else None)
+        res.tables["bradley_terry"] = bt
+        res.figures += figures.bradley_terry(bt, fig_dir)
+        res.headlines.append("Bradley-Terry: " + ", ".join(
+            f"{r.condition} {r.scale:+.2f} [{r.ci_low:+.2f}, {r.ci_high:+.2f}]"
+            for r in bt.itertuples()))
+    if models:
+        res.tables["models"] = pd.concat(models, ignore_index=True)
+    res.tables = {"trials": marked, **res.tables}
+    for name, table in res.tables.items():
+        write_csv(table, out / f"{name}.csv")
+    res.seconds = time.perf_counter() - t0
+    from analysis.report import write_report
+
+    write_report(res, out / "report.html")
+    return res
