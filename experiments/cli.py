@@ -1,0 +1,178 @@
+"""``synergy experiment``: run, check and simulate experiment sessions.
+
+- ``synergy experiment run DESIGN.toml --participant ID --session N --out DIR
+  [--simulate SEED] [--resume] [--window fullscreen|WxH]``
+- ``synergy experiment check DESIGN.toml``: validates, prints the number of trials, the
+  expected duration and any missing stimulus;
+- ``synergy experiment simulate DESIGN.toml --out DIR --participants N [--sessions 1]
+  [--seed S] [--set KEY=VALUE ...]``: the same session files, no window (CONTRACTS.md).
+
+Nothing heavy is imported until a command runs (PsychoPy only for ``run``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+from pathlib import Path
+
+
+def _window(text: str) -> str:
+    if text == "fullscreen" or re.fullmatch(r"[1-9]\d{2,4}x[1-9]\d{2,4}", text):
+        return text
+    raise argparse.ArgumentTypeError(f"--window {text!r}: use fullscreen or WIDTHxHEIGHT")
+
+
+def register(sub) -> None:
+    """Add ``synergy experiment`` and its subcommands."""
+    p = sub.add_parser("experiment", help="run, check and simulate experiment sessions")
+    p.set_defaults(func=lambda args: p.print_help() or 0)
+    s = p.add_subparsers(dest="experiment_command", metavar="SUBCOMMAND")
+
+    r = s.add_parser("run", help="run a session in a PsychoPy window")
+    r.add_argument("design", type=Path, help="experiment design TOML (experiments/*.toml)")
+    r.add_argument("--participant", help="participant label (asked in a dialog when missing)")
+    r.add_argument("--session", default="1", help="session label (default 1)")
+    r.add_argument("--out", type=Path, default=Path("data"), help="data root (default data/)")
+    r.add_argument("--simulate", type=int, metavar="SEED", help="a simulated observer answers")
+    r.add_argument("--simulate-input", choices=("direct", "xdotool"), default="direct",
+                   help="simulated answers taken directly, or typed and clicked with xdotool")
+    r.add_argument("--resume", action="store_true", help="continue an interrupted session")
+    r.add_argument("--window", type=_window, help="fullscreen or WxH (default: the design's)")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a design value, e.g. timeline.fixation_s=0.3")
+    r.set_defaults(func=_run)
+
+    c = s.add_parser("check", help="validate a design; trials, duration, missing stimuli")
+    c.add_argument("design", type=Path)
+    c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    c.set_defaults(func=_check)
+
+    m = s.add_parser("simulate", help="simulated sessions without a window (same files)")
+    m.add_argument("design", type=Path)
+    m.add_argument("--out", type=Path, required=True)
+    m.add_argument("--participants", type=int, default=1)
+    m.add_argument("--sessions", type=int, default=1)
+    m.add_argument("--seed", type=int, default=0, help="simulation seed")
+    m.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    m.set_defaults(func=_simulate)
+
+
+def _load(args):
+    from experiments.design import load, parse_overrides
+
+    return load(args.design, parse_overrides(args.set))
+
+
+def _check(args) -> int:
+    from experiments.stimset import check_factors, generated_folder, resolve, verify
+
+    design = _load(args)
+    stimset = resolve(design, generate=False)
+    check_factors(design, stimset)
+    n = design.practice_trials + design.n_main_trials()
+    print(f"{design.path}: valid ({design.response}, {len(design.conditions())} conditions)")
+    print(f"trials: {n} ({design.practice_trials} practice + {design.n_main_trials()} main)")
+    if stimset is None:
+        from experiments.stimset import batch_toml
+
+        raw, _ = batch_toml(design)
+        duration = float(raw.get("render", {}).get("duration_s", 4.0))
+        print(f"stimuli: not generated yet; the first run renders them into "
+              f"{generated_folder(design)[0]}")  # fmt: skip
+    else:
+        duration = stimset.duration_s()
+        missing = []
+        for row in stimset.rows:
+            try:
+                verify(stimset, [row])
+            except Exception as err:  # one line per missing or changed file
+                missing.append(str(err))
+        print(f"stimuli: {len(stimset.rows)} files in {stimset.manifest}, "
+              f"{len(missing)} missing or changed")  # fmt: skip
+        for line in missing:
+            print(f"  {line}")
+    if design.response == "2afc" and design.response_opts["layout"] == "sequential":
+        duration = 2 * duration + design.response_opts["isi_s"]
+    minutes = design.expected_duration_s(duration) / 60.0
+    print(f"expected duration: {minutes:.1f} min (1 s per answer assumed, breaks not counted)")
+    return 1 if stimset is not None and missing else 0
+
+
+def _simulate(args) -> int:
+    import time
+
+    from experiments.session import Session
+    from experiments.stimset import resolve
+
+    design = _load(args)
+    stimset = resolve(design, generate=False)
+    t0 = time.perf_counter()
+    n = 0
+    for p in range(1, args.participants + 1):
+        for ses in range(1, args.sessions + 1):
+            session = Session(design, f"sim{p:03d}", str(ses), args.out, stimset,
+                              simulate=args.seed, durable=False, verify_files=False)  # fmt: skip
+            n += len(session.simulate())
+    dt = time.perf_counter() - t0
+    print(f"{n} trials of {args.participants} simulated participants in {dt:.2f} s "
+          f"-> {args.out}")  # fmt: skip
+    return 0
+
+
+def _ask_participant(design) -> tuple[str, str, dict]:
+    from psychopy import gui
+
+    fields = {"participant": "", "session": "1"} | dict(design.participant_fields)
+    dlg = gui.DlgFromDict(fields, title=design.title, sortKeys=False)
+    if not dlg.OK:
+        from experiments.bids import SessionError
+
+        raise SessionError("the participant dialog was cancelled; nothing was recorded")
+    info = {k: v for k, v in fields.items() if k not in ("participant", "session")}
+    return str(fields["participant"]), str(fields["session"]), info
+
+
+def _run(args) -> int:
+    from experiments.bids import check_label
+    from experiments.presentation import Display, SessionAborted
+    from experiments.session import Session
+    from experiments.stimset import check_factors, resolve
+    from experiments.xvfb import display_or_xvfb
+
+    design = _load(args)
+    if args.participant is not None:
+        check_label("participant", args.participant)
+    check_label("session", args.session)
+    stimset = resolve(design)
+    check_factors(design, stimset)
+    import os
+
+    xvfb = not os.environ.get("DISPLAY")
+    with display_or_xvfb():
+        participant, session_label, info = args.participant, args.session, {}
+        if participant is None:
+            participant, session_label, info = _ask_participant(design)
+        simulate = args.simulate
+        session = Session(design, participant, session_label, args.out, stimset,
+                          simulate=simulate, resume=args.resume)  # fmt: skip
+        session.participant_info = info
+        session.paths.folder.mkdir(parents=True, exist_ok=True)
+        inject = simulate is not None and args.simulate_input == "xdotool"
+        display = Display(design, args.window or design.display["window"], session.paths.log,
+                          inject=inject)  # fmt: skip
+        by = "human" if simulate is None else f"simulated-{args.simulate_input}"
+        try:
+            rows = session.run(display, xvfb, answered_by=by)
+        except SessionAborted:
+            print(f"stopped by escape; the finished trials are in {session.paths.trials}; "
+                  "continue with --resume")  # fmt: skip
+            return 1
+        finally:
+            display.close()
+        dropped = sum(int(r["n_dropped"]) for r in rows)
+        vsync = "" if display.refresh.vsync else " (no vsync: flips paced to the nominal rate)"
+        print(f"{len(rows)} trials run ({len(session.completed)} were done before), {dropped} "
+              f"dropped frames, refresh {display.refresh.measured_hz:.1f} Hz measured{vsync}")
+        print(f"data: {session.paths.trials}", flush=True)
+    return 0

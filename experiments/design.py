@@ -1,0 +1,428 @@
+"""Experiment designs: a TOML file validated on load, and the trial order it generates.
+
+Psychopy-free, so ``synergy experiment check`` and ``synergy experiment simulate`` run
+without a display. Every error names the file and the key (``[timeline.fixation_s]``).
+
+A design (see ``experiments/naturalness-rating.toml``)::
+
+    [experiment]   name (BIDS task label), seed, response = rating | 2afc | yesno | staircase
+    [participant]  fields asked in the dialog, e.g. { age = "", handedness = ["right", "left"] }
+    [display]      refresh_hz, width_cm, distance_cm, window, color, photodiode ...
+    [stimuli]      manifest = "stim/manifest.csv"   (a ``synergy stimuli batch`` output)
+                   or batch = "naturalness" + render / factors overrides (generated on first use)
+    [factors]      design factor -> levels (manifest columns), crossed
+    [instructions] text, break_text, end_text
+    [practice]     trials
+    [[blocks]]     name, repeats
+    [order]        max_run_length, run_factor, break_every
+    [timeline]     fixation_s, blank_s, response_window_s, respond_during_stimulus, feedback_s
+    [response]     kind-specific: keys, method, labels, question, layout, target, isi_s
+    [staircase]    factor, method (updown | questplus), start, steps, n_up, n_down, n_trials
+    [observer]     the simulated observer's parameters (``experiments.observer``)
+
+Trial order (per participant and session): the conditions (factor levels crossed) are
+repeated per block and shuffled with a seed derived from the design seed, the
+participant and the session, under the run-length constraint; practice trials are drawn
+from the same conditions first.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from synergy_core import SynergyError
+
+
+class DesignError(SynergyError, ValueError):
+    """An experiment design is invalid; the message names the file and the key."""
+
+
+RESPONSES = ("rating", "2afc", "yesno", "staircase")
+TABLES = {
+    "experiment": {"name", "title", "seed", "response"},
+    "participant": {"fields"},
+    "display": {"refresh_hz", "refresh_tolerance", "width_cm", "distance_cm", "window",
+                "color", "photodiode", "photodiode_size_px", "stimulus_height_deg"},
+    "stimuli": {"manifest", "batch", "render", "factors", "styles", "design"},
+    "factors": None,  # any manifest column
+    "instructions": {"text", "break_text", "end_text"},
+    "practice": {"trials"},
+    "blocks": {"name", "repeats"},
+    "order": {"max_run_length", "run_factor", "break_every"},
+    "timeline": {"fixation_s", "blank_s", "response_window_s", "respond_during_stimulus",
+                 "feedback_s"},
+    "response": {"keys", "method", "labels", "question", "layout", "target", "isi_s"},
+    "staircase": {"factor", "method", "start", "steps", "n_up", "n_down", "n_trials"},
+    "observer": {"rating", "choice", "yesno", "rt", "stimulus_seed"},
+}  # fmt: skip
+DEFAULTS = {
+    "display": {"refresh_hz": 60.0, "refresh_tolerance": 0.05, "width_cm": 53.0,
+                "distance_cm": 60.0, "window": "1024x768", "color": [-1.0, -1.0, -1.0],
+                "photodiode": False, "photodiode_size_px": 40, "stimulus_height_deg": 12.0},
+    "timeline": {"fixation_s": 0.5, "blank_s": 0.2, "response_window_s": 5.0,
+                 "respond_during_stimulus": False, "feedback_s": 0.0},
+    "instructions": {"text": "", "break_text": "Take a short break. Press space to go on.",
+                     "end_text": "Thank you!"},
+    "order": {"max_run_length": 0, "run_factor": "", "break_every": 0},
+    "practice": {"trials": 0},
+}  # fmt: skip
+KEYS = {
+    "rating": [str(i) for i in range(1, 8)],
+    "2afc": ["left", "right"],
+    "yesno": ["y", "n"],
+    "staircase": ["left", "right"],
+}
+_LABEL = re.compile(r"^[A-Za-z0-9]+$")
+
+
+def fail(path: Path, key: str, problem: str):
+    """Raise a :class:`DesignError` naming ``path`` and ``[key]``."""
+    raise DesignError(f"{path}: [{key}] {problem}")
+
+
+def _typed(path, key, value, kind, default=None):
+    ok = isinstance(value, kind) and not (isinstance(value, bool) and kind is not bool)
+    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        value, ok = float(value), True
+    if not ok:
+        want = kind.__name__ if isinstance(kind, type) else "/".join(k.__name__ for k in kind)
+        fail(path, key, f"must be {want}, got {value!r}")
+    return value
+
+
+def _merge(path: Path, raw: dict, table: str) -> dict:
+    out = dict(DEFAULTS.get(table, {}))
+    for key, value in raw.get(table, {}).items():
+        if key in out:
+            value = _typed(path, f"{table}.{key}", value, type(out[key]))
+        out[key] = value
+    return out
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One trial of a session's order.
+
+    ``condition`` maps each design factor to its level; ``index`` is 1-based over the
+    whole session (practice included); ``trial_type`` is ``practice`` or ``main``.
+    """
+
+    index: int
+    block: str
+    trial_type: str
+    condition: dict
+    break_before: bool = False
+    extras: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ExperimentDesign:
+    """A validated experiment design (tables as dictionaries, defaults filled in)."""
+
+    path: Path
+    sha256: str
+    name: str
+    title: str
+    seed: int
+    response: str
+    factors: dict
+    participant_fields: dict
+    display: dict
+    stimuli: dict
+    instructions: dict
+    practice_trials: int
+    blocks: list
+    order: dict
+    timeline: dict
+    response_opts: dict
+    staircase: dict
+    observer: dict
+
+    def conditions(self) -> list[dict]:
+        """Every crossing of the factor levels, in the order of the file.
+
+        A staircase design's own factor is left out: the staircase sets it per trial.
+        """
+        skip = self.staircase.get("factor")
+        names = [f for f in self.factors if f != skip]
+        levels = [self.factors[f] for f in names]
+        return [dict(zip(names, c, strict=True)) for c in itertools.product(*levels)]
+
+    def order_seed(self, participant: str, session: str) -> int:
+        """Seed of one participant's session order (same inputs -> same order)."""
+        key = f"{self.seed}|{participant}|{session}".encode()
+        return int.from_bytes(hashlib.sha256(key).digest()[:8], "little")
+
+    def n_main_trials(self) -> int:
+        if self.response == "staircase":
+            return sum(self.staircase["n_trials"] for _ in self.blocks)
+        return sum(b["repeats"] for b in self.blocks) * len(self.conditions())
+
+    def trials(self, participant: str, session: str) -> list[Trial]:
+        """The session's full trial order: practice, then each block shuffled.
+
+        Staircase designs list one trial per staircase step; the staircase chooses
+        the level of its factor while the session runs (``condition`` holds the other
+        factors' levels).
+        """
+        rng = np.random.default_rng(self.order_seed(participant, session))
+        conds = self.conditions()
+        out: list[Trial] = []
+        for _ in range(self.practice_trials):
+            out.append(Trial(len(out) + 1, "practice", "practice", conds[rng.integers(len(conds))]))
+        n_main = 0
+        every = self.order["break_every"]
+        for block in self.blocks:
+            if self.response == "staircase":
+                items = [conds[i % len(conds)] for i in range(self.staircase["n_trials"])]
+                items = [items[i] for i in rng.permutation(len(items))]
+            else:
+                items = self._constrained(rng, conds * block["repeats"])
+            for cond in items:
+                brk = every > 0 and n_main > 0 and n_main % every == 0
+                out.append(Trial(len(out) + 1, block["name"], "main", cond, brk))
+                n_main += 1
+        return out
+
+    def _constrained(self, rng: np.random.Generator, items: list[dict]) -> list[dict]:
+        """Shuffle ``items`` so that no run of one level is longer than max_run_length."""
+        limit = self.order["max_run_length"]
+        factor = self.order["run_factor"]
+        key = (lambda c: c[factor]) if factor else (lambda c: tuple(c.values()))
+        if limit <= 0:
+            return [items[i] for i in rng.permutation(len(items))]
+        for _ in range(200):  # randomised greedy; restart on a dead end
+            pool = list(rng.permutation(len(items)))
+            seq: list[dict] = []
+            while pool:
+                run_key = key(seq[-1]) if seq else None
+                run = 0
+                for c in reversed(seq):
+                    if key(c) != run_key:
+                        break
+                    run += 1
+                allowed = [i for i in pool if not (run >= limit and key(items[i]) == run_key)]
+                if not allowed:
+                    break
+                pick = allowed[0]
+                pool.remove(pick)
+                seq.append(items[pick])
+            if not pool:
+                return seq
+        fail(self.path, "order.max_run_length", f"{limit} cannot be met with these blocks")
+
+    def expected_duration_s(self, stimulus_s: float, rt_s: float = 1.0) -> float:
+        """Expected session duration in seconds (breaks not counted).
+
+        Per trial: fixation + stimulus + blank + ``rt_s`` (or, when responses come during
+        the stimulus, nothing) + feedback.
+        """
+        t = self.timeline
+        per = t["fixation_s"] + stimulus_s + t["blank_s"] + t["feedback_s"]
+        per += 0.0 if t["respond_during_stimulus"] else rt_s
+        return per * (self.practice_trials + self.n_main_trials())
+
+
+def _factors(path: Path, raw: dict) -> dict:
+    table = raw.get("factors")
+    if not isinstance(table, dict) or not table:
+        fail(path, "factors", "missing; it lists the levels of each design factor")
+    out = {}
+    for name, levels in table.items():
+        if not isinstance(levels, list) or not levels:
+            fail(path, f"factors.{name}", "a factor needs a non-empty list of levels")
+        if len({str(v) for v in levels}) != len(levels):
+            fail(path, f"factors.{name}", "levels must be distinct")
+        for v in levels:
+            if not isinstance(v, str | int | float) or isinstance(v, bool):
+                fail(path, f"factors.{name}", f"level {v!r} must be a string or a number")
+        out[name] = levels
+    return out
+
+
+def _blocks(path: Path, raw: dict) -> list[dict]:
+    blocks = raw.get("blocks", [{"name": "main", "repeats": 1}])
+    if not isinstance(blocks, list) or not blocks:
+        fail(path, "blocks", "must be an array of tables [[blocks]] with name and repeats")
+    out = []
+    for i, b in enumerate(blocks):
+        for key in b:
+            if key not in TABLES["blocks"]:
+                fail(path, f"blocks.{i}.{key}", "unknown key; keys are name, repeats")
+        name = _typed(path, f"blocks.{i}.name", b.get("name", f"block{i + 1}"), str)
+        reps = _typed(path, f"blocks.{i}.repeats", b.get("repeats", 1), int)
+        if not _LABEL.match(name) or name == "practice":
+            fail(path, f"blocks.{i}.name", f"{name!r}: letters and digits, not 'practice'")
+        if reps < 1:
+            fail(path, f"blocks.{i}.repeats", "must be at least 1")
+        out.append({"name": name, "repeats": reps})
+    return out
+
+
+def _response(path: Path, raw: dict, kind: str, factors: dict) -> dict:
+    r = dict(raw.get("response", {}))
+    keys = r.get("keys", KEYS[kind])
+    if not isinstance(keys, list) or not all(isinstance(k, str) for k in keys):
+        fail(path, "response.keys", "must be a list of key names")
+    want = 7 if kind == "rating" else 2
+    if len(keys) != want:
+        fail(path, "response.keys", f"a {kind} response needs {want} keys, got {len(keys)}")
+    r["keys"] = keys
+    r["method"] = r.get("method", "keys")
+    if r["method"] not in ("keys", "slider"):
+        fail(path, "response.method", f"{r['method']!r}: use keys or slider")
+    if r["method"] == "slider" and kind != "rating":
+        fail(path, "response.method", "a slider answers rating designs only")
+    r["labels"] = r.get("labels", ["very unnatural", "very natural"])
+    r["question"] = _typed(path, "response.question", r.get("question", ""), str)
+    r["layout"] = r.get("layout", "side-by-side")
+    if r["layout"] not in ("side-by-side", "sequential"):
+        fail(path, "response.layout", f"{r['layout']!r}: use side-by-side or sequential")
+    r["isi_s"] = _typed(path, "response.isi_s", r.get("isi_s", 0.5), float)
+    target = r.get("target", {})
+    if kind in ("2afc", "staircase", "yesno"):
+        if not isinstance(target, dict) or len(target) != 1:
+            fail(path, "response.target", 'needs one factor = level: { source = "original" }')
+        (tf, tl), = target.items()
+        if tf not in factors:
+            fail(path, "response.target", f"factor {tf!r} is not in [factors]")
+        if kind != "yesno" and tl in factors[tf]:
+            fail(path, "response.target", f"the target level {tl!r} must not be a foil level")
+    r["target"] = target
+    return r
+
+
+def _staircase(path: Path, raw: dict, kind: str, factors: dict) -> dict:
+    s = dict(raw.get("staircase", {}))
+    if kind != "staircase":
+        if s:
+            fail(path, "staircase", "only a design with response = 'staircase' has one")
+        return {}
+    factor = s.get("factor")
+    if factor not in factors:
+        fail(path, "staircase.factor", f"{factor!r} is not a design factor")
+    levels = factors[factor]
+    if not all(isinstance(v, int | float) for v in levels):
+        fail(path, f"factors.{factor}", "the staircase factor needs numeric levels")
+    s["method"] = s.get("method", "updown")
+    if s["method"] not in ("updown", "questplus"):
+        fail(path, "staircase.method", f"{s['method']!r}: use updown or questplus")
+    s["start"] = _typed(path, "staircase.start", s.get("start", max(levels)), float)
+    s["steps"] = s.get("steps", [abs(max(levels) - min(levels)) / 4.0])
+    s["n_up"] = _typed(path, "staircase.n_up", s.get("n_up", 1), int)
+    s["n_down"] = _typed(path, "staircase.n_down", s.get("n_down", 3), int)
+    s["n_trials"] = _typed(path, "staircase.n_trials", s.get("n_trials", 30), int)
+    if s["n_trials"] < 1:
+        fail(path, "staircase.n_trials", "must be at least 1")
+    return s
+
+
+def load(path: str | Path, overrides: dict | None = None) -> ExperimentDesign:
+    """Read and validate an experiment design TOML.
+
+    Parameters
+    ----------
+    path : path-like
+    overrides : dict, optional
+        Dotted key -> value, applied before validation (``--set observer.rt.mu=-0.5``).
+
+    Raises
+    ------
+    DesignError
+        Naming the file and the key.
+    """
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+        raw = tomllib.loads(data.decode())
+    except FileNotFoundError:
+        raise DesignError(f"{path}: design file not found") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise DesignError(f"{path}: not valid TOML ({err})") from None
+    for dotted, value in (overrides or {}).items():
+        node = raw
+        *parents, leaf = dotted.split(".")
+        for p in parents:
+            node = node.setdefault(p, {})
+            if not isinstance(node, dict):
+                fail(path, dotted, "cannot be set: its parent is not a table")
+        node[leaf] = value
+    for table, keys in raw.items():
+        if table not in TABLES:
+            fail(path, table, f"unknown table; tables are {', '.join(TABLES)}")
+        if keys is not None and not isinstance(keys, dict | list):
+            fail(path, table, "must be a table")
+        allowed = TABLES[table]
+        if allowed is not None and isinstance(keys, dict):
+            for key in keys:
+                if key not in allowed:
+                    known = ", ".join(sorted(allowed))
+                    fail(path, f"{table}.{key}", f"unknown key; keys are {known}")
+    exp = raw.get("experiment", {})
+    name = _typed(path, "experiment.name", exp.get("name", ""), str)
+    if not _LABEL.match(name):
+        fail(path, "experiment.name", f"{name!r}: the task label needs letters and digits only")
+    seed = _typed(path, "experiment.seed", exp.get("seed", 0), int)
+    kind = exp.get("response")
+    if kind not in RESPONSES:
+        fail(path, "experiment.response", f"{kind!r}: use one of {', '.join(RESPONSES)}")
+    factors = _factors(path, raw)
+    fields = raw.get("participant", {}).get("fields", {})
+    if not isinstance(fields, dict):
+        fail(path, "participant.fields", "must be a table of field = default or [choices]")
+    stim = dict(raw.get("stimuli", {}))
+    if ("manifest" in stim) == ("batch" in stim):
+        fail(path, "stimuli", "give exactly one of manifest (a file) or batch (a stimulus design)")
+    for key in ("render", "factors", "styles", "design"):
+        if not isinstance(stim.get(key, {}), dict):
+            fail(path, f"stimuli.{key}", "must be a table")
+    display = _merge(path, raw, "display")
+    if display["refresh_hz"] <= 0:
+        fail(path, "display.refresh_hz", "must be positive")
+    timeline = _merge(path, raw, "timeline")
+    for key, value in timeline.items():
+        if key.endswith("_s") and value < 0:
+            fail(path, f"timeline.{key}", "must not be negative")
+    if timeline["response_window_s"] <= 0:
+        fail(path, "timeline.response_window_s", "must be positive")
+    order = _merge(path, raw, "order")
+    if order["run_factor"] and order["run_factor"] not in factors:
+        fail(path, "order.run_factor", f"{order['run_factor']!r} is not a design factor")
+    practice = _merge(path, raw, "practice")["trials"]
+    if practice < 0:
+        fail(path, "practice.trials", "must not be negative")
+    observer = raw.get("observer", {})
+    design = ExperimentDesign(
+        path=path, sha256=hashlib.sha256(data).hexdigest(), name=name,
+        title=_typed(path, "experiment.title", exp.get("title", name), str), seed=seed,
+        response=kind, factors=factors, participant_fields=fields, display=display,
+        stimuli=stim, instructions=_merge(path, raw, "instructions"), practice_trials=practice,
+        blocks=_blocks(path, raw), order=order, timeline=timeline,
+        response_opts=_response(path, raw, kind, factors),
+        staircase=_staircase(path, raw, kind, factors), observer=observer,
+    )  # fmt: skip
+    from experiments.observer import SimulatedObserver
+
+    SimulatedObserver.validate(design)
+    return design
+
+
+def parse_overrides(items: list[str]) -> dict:
+    """``KEY=VALUE`` strings (VALUE in TOML syntax, else a string) -> dotted dict."""
+    out = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise DesignError(f"--set {item!r}: use KEY=VALUE, e.g. observer.rt.mu=-0.5")
+        try:
+            out[key] = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key] = text
+    return out

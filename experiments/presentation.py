@@ -1,0 +1,336 @@
+"""The PsychoPy side: window, refresh check, the frame loop of a trial, responses.
+
+``Display`` opens the window (``psychopy.visual.Window`` with a ``psychopy.monitors``
+description, so stimulus sizes are in degrees), measures the refresh rate and stops on
+a mismatch with the design's ``[display] refresh_hz``, and runs each trial's timeline:
+fixation, stimulus (DESIGN.md 7: refresh k shows content time k D from the onset flip),
+blank, response window, feedback. Every flip is timed (``psychopy.core.getTime`` right
+after ``win.flip()``, the timebase of the keyboard's key-down times) and logged.
+Responses: ``psychopy.hardware.keyboard.Keyboard(backend='ptb')`` (reaction time =
+key-down time - onset flip) and ``psychopy.visual.Slider`` for mouse ratings. Without
+vertical sync (Xvfb) flips are paced to the nominal interval (``experiments.timing``).
+"""
+
+from __future__ import annotations
+
+import subprocess
+from dataclasses import dataclass, field
+
+from experiments.design import ExperimentDesign
+from experiments.observer import Answer
+from experiments.stimulus import TrialStimulus
+from experiments.timing import (
+    RefreshCheck,
+    check_refresh,
+    missed_refreshes,
+    next_flip,
+    stimulus_stats,
+    wait_until,
+)
+
+N_REFRESH_FLIPS = 40
+
+
+class SessionAborted(Exception):
+    """The participant pressed escape; the current trial is not recorded."""
+
+
+@dataclass
+class TrialResult:
+    """What one presented trial gives the session (times in seconds from session start)."""
+
+    onset_s: float
+    offset_s: float
+    response_onset_s: float
+    response: object
+    rt_s: float | None
+    stats: dict
+    frames: list = field(default_factory=list)
+
+
+def _window_size(spec: str) -> tuple[bool, tuple[int, int]]:
+    if spec == "fullscreen":
+        return True, (0, 0)
+    w, _, h = spec.lower().partition("x")
+    return False, (int(w), int(h))
+
+
+class Display:
+    """A PsychoPy window with timed flips, the keyboard and the mouse.
+
+    Parameters
+    ----------
+    design : ExperimentDesign
+    window : str
+        ``fullscreen`` or ``WxH`` pixels.
+    log_path : path-like
+        PsychoPy's log file (appended).
+    inject : bool
+        Simulated answers are typed and clicked with ``xdotool`` (the real input path)
+        instead of being taken directly.
+    """
+
+    def __init__(self, design: ExperimentDesign, window: str, log_path, inject: bool = False):
+        from psychopy import core, event, logging, monitors, visual
+        from psychopy.hardware import keyboard
+
+        self.core = core
+        self.design = design
+        self.inject = inject
+        self.logfile = logging.LogFile(str(log_path), level=logging.INFO, filemode="a")
+        d = design.display
+        full, size = _window_size(window)
+        mon = monitors.Monitor("synergy-lab", width=d["width_cm"], distance=d["distance_cm"],
+                               autoLog=False)  # fmt: skip
+        kwargs = {"size": size} if not full else {}
+        self.win = visual.Window(fullscr=full, units="pix", monitor=mon, color=d["color"],
+                                 allowGUI=False, checkTiming=False, waitBlanking=True,
+                                 **kwargs)  # fmt: skip
+        mon.setSizePix(list(self.win.size))
+        core.rush(True)  # real-time priority where permitted (PsychoPy logs when not)
+        self.kb = keyboard.Keyboard(backend="ptb")
+        self.mouse = event.Mouse(win=self.win)
+        self.text = visual.TextStim(self.win, text="", height=24, wrapWidth=self.win.size[0] * 0.8)
+        self.fixation = visual.TextStim(self.win, text="+", height=40)
+        w, h = self.win.size
+        s = d["photodiode_size_px"]
+        self.diode = self.diode_black = None
+        if d["photodiode"]:  # a corner square, white on stimulus frames, for a light sensor
+            corner = (-w / 2 + s / 2, -h / 2 + s / 2)
+            self.diode, self.diode_black = (
+                visual.Rect(self.win, width=s, height=s, pos=corner, fillColor=c, lineWidth=0,
+                            autoLog=False)  # fmt: skip
+                for c in ("white", "black")
+            )
+        self.t_zero = core.getTime()
+        self.last_flip = self.t_zero
+        self.refresh = self._measure()
+        self.D = self.refresh.interval_s
+        self.slider = None
+
+    # -- flips -------------------------------------------------------------------------
+
+    def _measure(self) -> RefreshCheck:
+        times = []
+        for _ in range(N_REFRESH_FLIPS):
+            self.win.flip()
+            times.append(self.core.getTime())
+        self.last_flip = self.grid_origin = times[-1]
+        d = self.design.display
+        return check_refresh(times[5:], d["refresh_hz"], d["refresh_tolerance"])
+
+    def predicted_flip(self) -> float:
+        origin = None if self.refresh.vsync else self.grid_origin
+        return next_flip(self.core.getTime(), self.last_flip, self.D, origin)
+
+    def flip(self, target: float, stimulus: bool = False) -> float:
+        """Flip at the refresh ``target`` (paced without vsync); return the flip time."""
+        if self.diode is not None:
+            (self.diode if stimulus else self.diode_black).draw()
+        if not self.refresh.vsync:
+            wait_until(target, self.core.getTime)
+        self.win.flip()
+        t = self.core.getTime()
+        self.last_flip = t
+        return t
+
+    def screen(self, text: str, wait_key: str | None, answer_after_s: float | None) -> None:
+        """Show a text screen; wait for ``wait_key`` (typed by xdotool when injecting)."""
+        self.text.text = text
+        self.text.draw()
+        self.flip(self.predicted_flip())
+        if wait_key is None:
+            return
+        self.kb.clearEvents()
+        if answer_after_s is not None:
+            if not self.inject:
+                return
+            _xdotool(["sleep", f"{answer_after_s:.3f}", "key", wait_key])
+        while True:
+            keys = self.kb.getKeys([wait_key, "escape"], waitRelease=False)
+            if any(k.name == "escape" for k in keys):
+                raise SessionAborted
+            if keys:
+                return
+            self.text.draw()
+            self.flip(self.predicted_flip())
+
+    def close(self) -> None:
+        from psychopy import logging
+
+        logging.flush()
+        self.core.rush(False)
+        self.win.close()
+
+    # -- one trial ---------------------------------------------------------------------
+
+    def present(self, trial: int, stim: TrialStimulus, answer: Answer | None,
+                target_side: str | None) -> TrialResult:  # fmt: skip
+        """Run one trial's timeline; ``answer`` is the simulated observer's, if any."""
+        tl = self.design.timeline
+        opts = self.design.response_opts
+        frames: list[tuple] = []
+
+        def log(t: float, phase: str, content: float | None) -> None:
+            iv = t - self.t_zero - frames[-1][2] if frames else None  # first: after a gap
+            dropped = 0 if iv is None else missed_refreshes(iv, self.D)
+            ms = None if iv is None else iv * 1e3
+            frames.append((trial, len(frames), t - self.t_zero, ms, dropped, content, phase))
+
+        stim.prepare(self.win)
+        self._timed(lambda: self.fixation.draw(), tl["fixation_s"], "fixation", log)
+        respond_now = tl["respond_during_stimulus"]
+        keys = list(opts["keys"])
+        self.kb.clearEvents()
+        # stimulus: refresh k shows content time k * D (DESIGN.md 7)
+        target = self.predicted_flip()
+        t0, k, flips = target, 0, []
+        response, key_time, injected = None, None, False
+        while k * self.D < stim.duration_s:
+            stim.draw(len(flips), k * self.D)
+            t = self.flip(target, stimulus=True)
+            if not flips:
+                t0 = t
+                if respond_now and answer is not None and self.inject:
+                    self._inject(answer, target_side, t0)
+                    injected = True
+            flips.append(t)
+            log(t, "stimulus", k * self.D)
+            if respond_now:
+                response, key_time = self._poll(keys, stim, len(flips))
+                if response is not None:
+                    break
+            target = self.predicted_flip()
+            k = int(round((target - t0) / self.D))
+        offset = self._timed(lambda: None, tl["blank_s"], "blank", log)
+        stim.close()
+        stats = stimulus_stats(flips, self.D)
+        if answer is not None and not self.inject:  # direct: the model's answer and time
+            r_onset = t0 if respond_now else self._respond(None, None, True, log, once=True)[2]
+            response, key_time = answer.value, r_onset + answer.rt_s
+        elif response is None:
+            response, key_time, r_onset = self._respond(answer, target_side, injected, log)
+        else:
+            r_onset = t0
+        rt = None if key_time is None else key_time - t0
+        if tl["feedback_s"] > 0 and target_side is not None and response is not None:
+            self.text.text = "correct" if response == target_side else "wrong"
+            self._timed(lambda: self.text.draw(), tl["feedback_s"], "feedback", log)
+        return TrialResult(t0 - self.t_zero, offset - self.t_zero, r_onset - self.t_zero,
+                           response, rt, stats, frames)  # fmt: skip
+
+    def _timed(self, draw, duration_s: float, phase: str, log) -> float:
+        """Flip ``draw`` for ``duration_s`` (at least one flip); return the first flip time."""
+        target = self.predicted_flip()
+        first = None
+        while first is None or target - first < duration_s - 0.25 * self.D:
+            draw()
+            t = self.flip(target)
+            first = t if first is None else first
+            log(t, phase, None)
+            target = self.predicted_flip()
+        return first
+
+    def _value(self, name: str, keys: list[str]):
+        i = keys.index(name)
+        kind = self.design.response
+        if kind == "rating":
+            return i + 1
+        return ("yes", "no")[i] if kind == "yesno" else ("left", "right")[i]
+
+    def _poll(self, keys: list[str], stim: TrialStimulus, frame: int):
+        for key in self.kb.getKeys(keys + ["escape"], waitRelease=False):
+            if key.name == "escape":
+                raise SessionAborted
+            stim.on_key(key.name, key.tDown, frame)
+            return self._value(key.name, keys), key.tDown
+        return None, None
+
+    def _respond(self, answer: Answer | None, target_side, injected: bool, log,
+                 once: bool = False):  # fmt: skip
+        """The response window: keys (and the slider); returns value, key time, onset.
+
+        ``once``: show it for one flip only (the answer is taken directly).
+        """
+        from psychopy import visual
+
+        opts = self.design.response_opts
+        keys = list(opts["keys"])
+        slider = None
+        if opts["method"] == "slider":
+            w = self.win.size[0] * 0.6
+            slider = visual.Slider(self.win, ticks=list(range(1, 8)), labels=opts["labels"],
+                                   granularity=1, style="rating", size=(w, 30), pos=(0, -100),
+                                   units="pix", labelHeight=18)  # fmt: skip
+            self.slider = slider
+        self.text.text = opts["question"] or self._prompt()
+        self.kb.clearEvents()
+        window = self.design.timeline["response_window_s"]
+        target = self.predicted_flip()
+        onset = None
+        while onset is None or self.core.getTime() - onset < window:
+            self.text.draw()
+            if slider is not None:
+                slider.draw()
+            t = self.flip(target)
+            log(t, "response", None)
+            if onset is None:
+                onset = t
+                if once:
+                    return None, None, onset
+                if answer is not None and not injected:
+                    self._inject(answer, target_side, onset)
+            value, key_time = self._poll(keys, _NoStimulus(), 0)
+            if value is None and slider is not None and slider.getRating() is not None:
+                value, key_time = int(slider.getRating()), t
+            if value is not None:
+                return value, key_time, onset
+            target = self.predicted_flip()
+        return None, None, onset
+
+    def _prompt(self) -> str:
+        keys = self.design.response_opts["keys"]
+        kind = self.design.response
+        if kind == "rating":
+            return f"How natural? {keys[0]} (not at all) ... {keys[-1]} (fully)"
+        if kind == "yesno":
+            return f"Recorded? {keys[0]} = yes, {keys[1]} = no"
+        return f"Which one is the recorded person? {keys[0]} or {keys[1]}"
+
+    # -- the simulated observer through the real input path ------------------------------
+
+    def tick_xy(self, value: int) -> tuple[int, int]:
+        """Screen pixel of the slider tick ``value`` (for xdotool)."""
+        s = self.slider
+        frac = (value - 1) / 6.0
+        x = s.pos[0] + (frac - 0.5) * s.size[0]
+        wx, wy = self.win.winHandle.get_location()
+        w, h = self.win.size
+        return int(round(wx + w / 2 + x)), int(round(wy + h / 2 - s.pos[1]))
+
+    def _inject(self, answer: Answer, target_side, t_ref: float) -> None:
+        """Type (or click) the answer with xdotool at ``t_ref + answer.rt_s``."""
+        delay = max(0.0, t_ref + answer.rt_s - self.core.getTime())
+        if self.design.response_opts["method"] == "slider":
+            x, y = self.tick_xy(int(answer.value))
+            _xdotool(["mousemove", str(x), str(y), "sleep", f"{delay:.4f}", "mousedown", "1",
+                      "sleep", "0.05", "mouseup", "1"])  # fmt: skip
+            return
+        keys = self.design.response_opts["keys"]
+        kind = self.design.response
+        if kind == "rating":
+            key = keys[int(answer.value) - 1]
+        elif kind == "yesno":
+            key = keys[0 if answer.value == "yes" else 1]
+        else:
+            key = keys[0 if answer.value == "left" else 1]
+        _xdotool(["sleep", f"{delay:.4f}", "key", key])
+
+
+class _NoStimulus:
+    def on_key(self, key: str, key_time_s: float, frame: int) -> None:
+        """Keys in the response window change no stimulus."""
+
+
+def _xdotool(args: list[str]) -> None:
+    subprocess.Popen(["xdotool", *args], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -1,0 +1,401 @@
+"""One session: the trial order, the stimulus of each trial, the answers, the files.
+
+``Session`` is the central object of a session (its trial table): it checks everything
+before the first trial (labels, output folder, stimulus files and checksums), then runs
+the trials that are not yet in the trial file through a presenter and appends each
+finished trial. Presenters: ``experiments.presentation.Display`` (PsychoPy window) and
+``SyntheticPresenter`` (no window: ``synergy experiment simulate``, frames synthesised at
+the nominal rate). Staircases are ``psychopy.data.StairHandler`` / ``QuestPlusHandler``;
+on ``--resume`` they are replayed from the recorded answers.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import platform
+from dataclasses import dataclass
+
+import numpy as np
+
+from experiments.bids import (
+    COLUMNS,
+    SessionPaths,
+    SessionWriter,
+    check_label,
+    check_target,
+    write_sidecar,
+)
+from experiments.design import ExperimentDesign, Trial
+from experiments.observer import Answer, SimulatedObserver
+from experiments.presentation import TrialResult
+from experiments.stimset import StimulusSet, verify
+from experiments.timing import stimulus_stats
+
+
+@dataclass
+class TrialPlan:
+    """A trial with its stimulus file(s) chosen (rows of the manifest)."""
+
+    trial: Trial
+    condition: dict
+    stimulus: dict
+    target: dict | None = None
+    target_side: str | None = None
+    intensity: float | None = None
+
+
+class Staircase:
+    """A thin wrapper of PsychoPy's StairHandler / QuestPlusHandler over a factor's levels."""
+
+    def __init__(self, design: ExperimentDesign):
+        from psychopy import data
+
+        s = design.staircase
+        self.levels = sorted(float(v) for v in design.factors[s["factor"]])
+        if s["method"] == "updown":
+            self.handler = data.StairHandler(
+                startVal=s["start"], stepSizes=s["steps"], nUp=s["n_up"], nDown=s["n_down"],
+                nTrials=s["n_trials"], nReversals=0, stepType="lin",
+                minVal=self.levels[0], maxVal=self.levels[-1],
+            )  # fmt: skip
+        else:
+            c = SimulatedObserver.parameters(design)["choice"]
+            self.handler = data.QuestPlusHandler(
+                nTrials=s["n_trials"], intensityVals=self.levels,
+                thresholdVals=np.linspace(self.levels[0], self.levels[-1], 21),
+                slopeVals=[1.0, 2.0, 3.5, 5.0, 8.0], lowerAsymptoteVals=[c["guess"]],
+                lapseRateVals=[c["lapse"]], responseVals=[1, 0], stimScale="linear",
+                startIntensity=s["start"],
+            )  # fmt: skip
+
+    def next(self) -> float:
+        """The level nearest to the staircase's next intensity."""
+        x = float(next(self.handler))
+        return min(self.levels, key=lambda v: abs(v - x))
+
+    def add(self, correct: bool, level: float) -> None:
+        self.handler.addResponse(int(correct), intensity=level)
+
+
+class SyntheticPresenter:
+    """Presents nothing: a virtual clock at the nominal refresh rate (simulations).
+
+    The simulated observer's answer is taken directly; stimulus flips are synthesised at
+    ``k D`` from the onset (no drops), other phases advance the clock only.
+    """
+
+    def __init__(self, design: ExperimentDesign, duration_s: float):
+        self.design = design
+        self.D = 1.0 / design.display["refresh_hz"]
+        self.duration_s = duration_s
+        self.t = 0.0
+
+    def present(self, trial: int, plan: TrialPlan, answer: Answer) -> TrialResult:
+        tl = self.design.timeline
+        n = max(1, int(np.ceil(self.duration_s / self.D - 1e-9)))
+        t0 = self.t + tl["fixation_s"]
+        flips = t0 + np.arange(n) * self.D
+        offset = t0 + n * self.D
+        r_onset = t0 if tl["respond_during_stimulus"] else offset + tl["blank_s"]
+        rt = r_onset + answer.rt_s - t0
+        self.t = max(offset, r_onset + answer.rt_s) + tl["feedback_s"]
+        frames = [(trial, i, f, self.D * 1e3 if i else None, 0, i * self.D, "stimulus")
+                  for i, f in enumerate(flips)]  # fmt: skip
+        return TrialResult(float(t0), float(offset), float(r_onset), answer.value, float(rt),
+                           stimulus_stats(list(flips), self.D), frames)  # fmt: skip
+
+
+class Session:
+    """A participant's session of a design, resumable, with its BIDS files.
+
+    Parameters
+    ----------
+    design : ExperimentDesign
+    participant, session : str
+        BIDS labels (letters and digits).
+    out : path-like
+        Root folder; files go to ``out/sub-P/ses-S/beh/``.
+    stimset : StimulusSet or None
+        None only for simulations without stimulus files.
+    simulate : int, optional
+        Seed of the simulated observer; None for a human.
+    resume : bool
+    durable : bool
+        fsync each trial (off only for synthetic simulations).
+    verify_files : bool
+        Check every stimulus file against its SHA-256 (off only for simulations).
+    """
+
+    def __init__(self, design: ExperimentDesign, participant: str, session: str, out,
+                 stimset: StimulusSet | None, simulate: int | None = None,
+                 resume: bool = False, durable: bool = True,
+                 verify_files: bool = True):  # fmt: skip
+        self.design = design
+        self.participant = check_label("participant", participant)
+        self.session = check_label("session", session)
+        self.paths = SessionPaths.of(out, participant, session, design.name)
+        self.stimset = stimset
+        self.order = design.trials(participant, session)
+        self.plans = self._plans()
+        self.verify_files = verify_files and stimset is not None
+        if self.verify_files:
+            rows = [p.stimulus for p in self.plans] + [p.target for p in self.plans if p.target]
+            verify(stimset, rows)
+        self.observer = (
+            None if simulate is None else SimulatedObserver(design, simulate, participant)
+        )
+        self.columns = self._columns()
+        self.resume = resume
+        self.durable = durable
+        check_target(self.paths, resume)
+        self.writer: SessionWriter | None = None
+        self.completed: list[dict] = []
+        self.staircase = None
+        self.participant_info: dict = {}
+
+    def open(self) -> None:
+        """Open the trial files (new, or resumed at the next unanswered trial)."""
+        self.writer = SessionWriter(self.paths, self.columns, resume=self.resume,
+                                    durable=self.durable)  # fmt: skip
+        self.completed = self.writer.completed
+        self._check_resumed()
+        self.staircase = Staircase(self.design) if self.design.response == "staircase" else None
+        if self.staircase is not None:
+            for row in self.completed:
+                if row["trial_type"] == "main":
+                    self.staircase.next()
+                    self.staircase.add(row["correct"] == "1", float(row["staircase_intensity"]))
+
+    # -- planning ----------------------------------------------------------------------
+
+    def _columns(self) -> list[str]:
+        cols = list(COLUMNS) + [f for f in self.design.factors if f not in COLUMNS]
+        cols += ["trial_type", "response_onset_s", "answered_by"]
+        if self.design.response in ("2afc", "staircase"):
+            cols += ["target_stimulus", "target_sha256", "target_side"]
+        if self.design.response == "staircase":
+            cols += ["staircase_intensity"]
+        return cols
+
+    def _rows_for(self, condition: dict) -> list[dict]:
+        if self.stimset is None:
+            name = "_".join(f"{k}-{v}" for k, v in condition.items())
+            return [{"path": name, "sha256": None}]
+        rows = self.stimset.matching(condition)
+        if not rows:
+            from experiments.stimset import StimulusError
+
+            raise StimulusError(f"{self.stimset.manifest}: no stimulus for {condition}")
+        return rows
+
+    def _plans(self) -> list[TrialPlan]:
+        seen: dict[str, int] = {}
+        target = self.design.response_opts.get("target") or {}
+        plans = []
+        for trial in self.order:
+            cond = dict(trial.condition)
+            key = json.dumps(cond, sort_keys=True, default=str)
+            occ = seen.get(key, 0)
+            seen[key] = occ + 1
+            plan = TrialPlan(trial, cond, {})
+            if self.design.response == "staircase":
+                plans.append(plan)  # its stimulus waits for the staircase's level
+                continue
+            rows = self._rows_for(cond)
+            plan.stimulus = rows[occ % len(rows)]
+            if self.design.response == "2afc":
+                trows = self._rows_for(cond | target)
+                plan.target = trows[occ % len(trows)]
+                plan.target_side = self._side(trial)
+            plans.append(plan)
+        return plans
+
+    def _side(self, trial: Trial) -> str:
+        seed = self.design.order_seed(self.participant, self.session) + trial.index
+        return ("left", "right")[int(np.random.default_rng(seed).integers(2))]
+
+    def _staircase_plan(self, plan: TrialPlan) -> None:
+        level = self.staircase.next() if plan.trial.trial_type == "main" else max(
+            self.staircase.levels)  # fmt: skip
+        factor = self.design.staircase["factor"]
+        plan.intensity = level
+        plan.condition = plan.condition | {factor: level}
+        target = self.design.response_opts["target"]
+        plan.stimulus = self._rows_for(plan.condition)[0]
+        plan.target = self._rows_for(plan.condition | target)[0]
+        plan.target_side = self._side(plan.trial)
+        if self.verify_files:
+            verify(self.stimset, [plan.stimulus, plan.target])
+
+    def _check_resumed(self) -> None:
+        """Finished rows must be the start of this order (same design, seed, labels)."""
+        for row, plan in zip(self.completed, self.plans, strict=False):
+            if row["trial"] != str(plan.trial.index) or (
+                self.design.response != "staircase" and row["stimulus"] != plan.stimulus["path"]
+            ):
+                from experiments.bids import SessionError
+
+                raise SessionError(
+                    f"{self.paths.trials}: trial {row['trial']} differs from this design's order "
+                    "(another design version or seed?); it cannot be resumed"
+                )
+
+    @property
+    def pending(self) -> list[TrialPlan]:
+        return self.plans[len(self.completed):]
+
+    # -- running -----------------------------------------------------------------------
+
+    def sidecar(self, display: dict, completed: bool) -> None:
+        import psychopy
+
+        import synergy_core
+
+        previous = {}
+        if self.paths.sidecar.exists():
+            previous = json.loads(self.paths.sidecar.read_text())
+        started = previous.get("Session", {}).get("started")
+        now = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
+        resumed = previous.get("Session", {}).get("resumed", [])
+        if self.completed and not completed and started:
+            resumed = resumed + [now]
+        if self.observer is not None and self.stimset is not None:
+            for row in self.stimset.rows:
+                self.observer.stimulus_effect(row["path"])
+        elif self.observer is not None:
+            for plan in self.plans:
+                self.observer.stimulus_effect(plan.stimulus.get("path", ""))
+        top = {
+            "TaskName": self.design.name,
+            "TaskDescription": self.design.title,
+            "Design": {
+                "name": self.design.name, "file": self.design.path.name,
+                "sha256": self.design.sha256,
+                "factors": {k: list(v) for k, v in self.design.factors.items()},
+                "response": self.design.response,
+                "order_seed": self.design.order_seed(self.participant, self.session),
+                "n_trials": len(self.plans),
+            },  # fmt: skip
+            "Stimuli": {"manifest": str(self.stimset.manifest) if self.stimset else None},
+            "SoftwareVersions": {
+                "synergy-lab": synergy_core.__version__, "psychopy": psychopy.__version__,
+                "python": platform.python_version(), "numpy": np.__version__,
+            },  # fmt: skip
+            "Display": display,
+            "Session": {"started": started or now, "resumed": resumed, "completed": completed,
+                        "participant_info": self.participant_info},  # fmt: skip
+            "SimulatedObserver": None if self.observer is None else self.observer.sidecar(),
+        }
+        write_sidecar(self.paths, self.columns, self.design.factors, top)
+
+    def answer(self, plan: TrialPlan) -> Answer | None:
+        if self.observer is None:
+            return None
+        return self.observer.answer(plan.trial.index, plan.condition, plan.stimulus["path"],
+                                    plan.target_side, plan.intensity)  # fmt: skip
+
+    def row(self, plan: TrialPlan, result: TrialResult, answered_by: str) -> dict:
+        """The trial TSV row of a finished trial."""
+        correct = None
+        if self.design.response in ("2afc", "staircase") and result.response is not None:
+            correct = result.response == plan.target_side
+        elif self.design.response == "yesno" and result.response is not None:
+            (tf, tl), = self.design.response_opts["target"].items()
+            correct = (result.response == "yes") == (str(plan.condition[tf]) == str(tl))
+        row = {
+            "participant": self.participant, "session": self.session,
+            "block": plan.trial.block, "trial": plan.trial.index, "task": self.design.name,
+            "stimulus": plan.stimulus["path"], "stimulus_sha256": plan.stimulus["sha256"],
+            "onset_s": result.onset_s, "offset_s": result.offset_s,
+            "response": result.response, "rt_s": result.rt_s, "correct": correct,
+            **result.stats, **plan.condition,
+            "trial_type": plan.trial.trial_type, "response_onset_s": result.response_onset_s,
+            "answered_by": answered_by,
+        }  # fmt: skip
+        if plan.target is not None:
+            row |= {"target_stimulus": plan.target["path"], "target_sha256": plan.target["sha256"],
+                    "target_side": plan.target_side}  # fmt: skip
+        if plan.intensity is not None:
+            row["staircase_intensity"] = plan.intensity
+        return row
+
+    def finish_trial(self, plan: TrialPlan, result: TrialResult, answered_by: str,
+                     extras: dict | None = None) -> dict:  # fmt: skip
+        row = self.row(plan, result, answered_by) | (extras or {})
+        self.writer.write_trial(row, result.frames)
+        if self.staircase is not None and plan.trial.trial_type == "main":
+            self.staircase.add(bool(row["correct"]), plan.intensity)
+        return row
+
+    def simulate(self) -> list[dict]:
+        """Run the pending trials with the synthetic presenter (no window)."""
+        self.open()
+        rows = []
+        duration = self.stimset.duration_s() if self.stimset else self.design.stimuli.get(
+            "render", {}).get("duration_s", 2.0)  # fmt: skip
+        presenter = SyntheticPresenter(self.design, duration)
+        self.sidecar({"refresh_hz_expected": self.design.display["refresh_hz"],
+                      "refresh_hz_measured": None, "simulated": True, "window": None,
+                      "xvfb": False}, completed=False)  # fmt: skip
+        for plan in self.pending:
+            if self.staircase is not None:
+                self._staircase_plan(plan)
+            result = presenter.present(plan.trial.index, plan, self.answer(plan))
+            rows.append(self.finish_trial(plan, result, "simulated"))
+        self.writer.close()
+        self.sidecar({"refresh_hz_expected": self.design.display["refresh_hz"],
+                      "refresh_hz_measured": None, "simulated": True, "window": None,
+                      "xvfb": False}, completed=True)  # fmt: skip
+        return rows
+
+    def run(self, display, xvfb: bool, answered_by: str = "human") -> list[dict]:
+        """Run the pending trials in a PsychoPy ``Display``; instructions, breaks, the end.
+
+        Raises
+        ------
+        experiments.presentation.SessionAborted
+            On escape; every trial finished before it is in the files.
+        """
+        self.open()
+        d = self.design
+        info = {"refresh_hz_measured": display.refresh.measured_hz,
+                "refresh_hz_expected": d.display["refresh_hz"], "vsync": display.refresh.vsync,
+                "paced_to_nominal": not display.refresh.vsync, "refresh_interval_s": display.D,
+                "window": list(display.win.size), "xvfb": xvfb, "simulated": False,
+                "photodiode": d.display["photodiode"]}  # fmt: skip
+        self.sidecar(info, completed=False)
+        auto = 0.05 if self.observer is not None else None
+        if d.instructions["text"] and not self.completed:
+            display.screen(d.instructions["text"], "space", auto)
+        rows = []
+        for plan in self.pending:
+            if plan.trial.break_before:
+                display.screen(d.instructions["break_text"], "space", auto)
+            if self.staircase is not None:
+                self._staircase_plan(plan)
+            stim = self.make_stimulus(plan)
+            result = display.present(plan.trial.index, stim, self.answer(plan), plan.target_side)
+            rows.append(self.finish_trial(plan, result, answered_by, stim.extra_columns()))
+        self.writer.close()
+        self.sidecar(info, completed=True)
+        display.screen(d.instructions["end_text"], None, None)
+        return rows
+
+    def make_stimulus(self, plan: TrialPlan):
+        """The TrialStimulus of a plan: one video, or the forced-choice pair."""
+        from experiments.stimulus import PairStimulus, VideoStimulus
+
+        h = self.design.display["stimulus_height_deg"]
+        root = self.stimset.root
+        if plan.target is None:
+            return VideoStimulus(root / plan.stimulus["path"], h)
+        opts = self.design.response_opts
+        sequential = opts["layout"] == "sequential"
+        sides = {plan.target_side: plan.target,
+                 "right" if plan.target_side == "left" else "left": plan.stimulus}  # fmt: skip
+        x = 0.0 if sequential else h * 0.75
+        return PairStimulus(VideoStimulus(root / sides["left"]["path"], h, -x),
+                            VideoStimulus(root / sides["right"]["path"], h, x),
+                            sequential, opts["isi_s"])  # fmt: skip
+
