@@ -53,11 +53,11 @@ def _reconstruction(model, style: str, speed: float, fps: float, n_frames: int) 
 
     The style's cycle ``x_i(t) = m_i + sum_j w_ij s_j(t - tau_ij)`` is sampled
     circularly at ``fps`` with the gait period divided by ``speed``; the root is
-    propagated without foot skating (:class:`synergy_core.propagation.FootPlanter`,
+    propagated without foot skating (:class:`synergy_core.synthesis.propagation.FootPlanter`,
     thesis 5.1.2), as the online generator does.
     """
-    from synergy_core.gait import angles_to_motion
-    from synergy_core.propagation import FootPlanter
+    from synergy_core.body.gait import angles_to_motion
+    from synergy_core.synthesis.propagation import FootPlanter
 
     dof = model.reconstruct(style)  # (T, D), radians
     T = dof.shape[0]
@@ -75,7 +75,7 @@ def _reconstruction(model, style: str, speed: float, fps: float, n_frames: int) 
 
 def _online(model, style: str, speed: float, fps: float, n_frames: int, n: int) -> Figures:
     """Avatars of the online generator side by side (1 m apart), ``n_frames`` frames."""
-    from synergy_core.synthesis import OnlineGenerator
+    from synergy_core.synthesis.generator import OnlineGenerator
 
     substeps = int(np.ceil(1.0 / (fps * MAX_ONLINE_DT)))
     starts = np.stack([(np.arange(n) - (n - 1) / 2.0) * 1.0, np.zeros(n)], axis=1)
@@ -96,7 +96,7 @@ def _crowd_run(spec: str, duration_s: float) -> Figures:
     """A crowd run file, or a scenario (TOML or shipped name) simulated for ``duration_s``."""
     if spec.endswith(".npz"):
         return Figures.from_run(spec)
-    from synergy_core import scenario as sc
+    from synergy_core import crowd as sc
 
     scen = sc.load(spec)
     crowd, record, _ = sc.run(scen, duration_s=duration_s)
@@ -116,7 +116,7 @@ def cell_figures(design: Design, cell: Cell) -> Figures:
     if cell.source == "run":
         run = _crowd_run(design.scenarios[cell.scenario], r["duration_s"]).resampled(fps)
         return Figures(run.positions[:n_frames], run.parents, run.names, fps)
-    from synergy_core.model import SynergyModel
+    from synergy_core.demixing.model import SynergyModel
 
     model = SynergyModel.load(design.models[cell.source])
     if cell.source == "online":

@@ -128,7 +128,7 @@ def _batch(args) -> int:
 def _markers(args) -> int:
     from stimuli.figures import load_figures
     from synergy_core.io.c3d import write_c3d, write_marker_csv
-    from synergy_core.markers import Markers, point_light_set
+    from synergy_core.body.markers import Markers, point_light_set
 
     figures = load_figures(args.input)
     if not 0 <= args.avatar < figures.n_avatars:

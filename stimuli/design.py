@@ -264,7 +264,7 @@ def load_design(path: str | Path) -> Design:
         if v.endswith((".npz", ".toml")):
             scenarios[k] = str((base / v).resolve())
         else:
-            from synergy_core.scenario import available
+            from synergy_core.crowd.scenario import available
 
             if v not in available():
                 _fail(path, f"scenarios.{k}", f"{v!r} is no run file (.npz), scenario file "

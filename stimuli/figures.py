@@ -1,6 +1,6 @@
 """What is rendered: joint positions of N avatars over F frames, whatever their source.
 
-Sources: a :class:`~synergy_core.motion.Motion` (original motion capture or a
+Sources: a :class:`~synergy_core.body.motion.Motion` (original motion capture or a
 synthesised one), several motions side by side, a crowd run file written by
 ``synergy simulate`` (``run.npz``), a motion file (BVH, DeepMimic) or a dataset clip
 ``dataset:clip`` such as ``deepmimic:humanoid3d_walk``.
@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from synergy_core.errors import DataFormatError
-from synergy_core.motion import Motion
-from synergy_core.skeleton import Skeleton
+from synergy_core.body.motion import Motion
+from synergy_core.body.skeleton import Skeleton
 
 RUN_KEYS = ("positions", "parents", "joint_names", "fps")
 
@@ -142,7 +142,7 @@ class Figures:
 
     def period_frames(self) -> int:
         """Frames per cycle of a cyclic clip: F, or F - 1 when the last frame repeats the
-        first (the rule of :mod:`synergy_core.gait`, on root-relative joint positions)."""
+        first (the rule of :mod:`synergy_core.body.gait`, on root-relative joint positions)."""
         rel = self.positions - self.positions[:, :, :1]
         steps = np.abs(np.diff(rel, axis=0)).max(axis=(2, 3))  # (F - 1, N)
         closing = np.abs(rel[-1] - rel[0]).max(axis=(1, 2))
@@ -162,7 +162,7 @@ class Figures:
             return Figures(self.positions[:n_frames], self.parents, self.names, self.fps)
         if F < 3:
             raise DataFormatError(f"a clip of {F} frames cannot be looped")
-        from synergy_core.anatomy import require_joints
+        from synergy_core.body.anatomy import require_joints
 
         hips = require_joints(
             self.skeleton(), {"left": ("hip", "left"), "right": ("hip", "right")}, "looping"
@@ -202,11 +202,11 @@ def load_figures(spec: str | Path) -> Figures:
     if path.suffix.lower() == ".npz":
         return Figures.from_run(path)
     if path.exists():
-        from synergy_core.io import read_motion
+        from synergy_core.io.readers import read_motion
 
         return Figures.from_motions([read_motion(path)])
     if ":" in text:
-        from synergy_core.datasets import load_dataset
+        from synergy_core.io.datasets import load_dataset
 
         dataset, clip = text.split(":", 1)
         clips = load_dataset(dataset)

@@ -29,7 +29,7 @@ def crowd_videos(out: Path, duration_s: float, size: tuple[int, int], fps: float
         ``run``, ``avatar_mp4``, ``pointlight_mp4`` paths, ``sync_time_s`` (seconds, or
         None when the crowd did not synchronise within ``duration_s``).
     """
-    from synergy_core import scenario as sc
+    from synergy_core import crowd as sc
 
     scen = sc.load(SCENARIO)
     crowd, record, metrics = sc.run(scen, duration_s=duration_s)

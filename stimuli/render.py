@@ -55,7 +55,7 @@ class Look:
         Point-light dot radius, pixels.
     markers : tuple of str, optional
         Point-light markers to show, labels of
-        :func:`synergy_core.markers.point_light_set` (head, left_shoulder, ...);
+        :func:`synergy_core.body.markers.point_light_set` (head, left_shoulder, ...);
         default all 13.
     colours : tuple of RGB tuples, optional
         Avatar colours (0..1), cycled over avatars; default ``PALETTE``.
@@ -360,10 +360,10 @@ def point_light_markers(figures: Figures, labels: tuple[str, ...] | None = None)
     """Point-light marker trajectories (F, N, M, 3) of the standard marker set.
 
     Markers (head, shoulders, elbows, wrists, hips, knees, ankles) come from
-    :func:`synergy_core.markers.point_light_set`, mapped to the rig by name rules;
+    :func:`synergy_core.body.markers.point_light_set`, mapped to the rig by name rules;
     ``labels`` keeps a subset, in the set's order.
     """
-    from synergy_core.markers import point_light_set
+    from synergy_core.body.markers import point_light_set
 
     marker_set = point_light_set(figures.skeleton())
     markers = marker_set.positions(figures.positions)

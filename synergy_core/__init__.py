@@ -3,11 +3,11 @@
 No rendering and no PsychoPy here; those live in ``stimuli`` and ``experiments``.
 """
 
+from synergy_core.body.motion import Motion
+from synergy_core.body.skeleton import Skeleton
 from synergy_core.demixing import AnechoicDemixing, ICADemixing, PCADemixing
+from synergy_core.demixing.model import SynergyModel
 from synergy_core.errors import SynergyError
-from synergy_core.model import SynergyModel
-from synergy_core.motion import Motion
-from synergy_core.skeleton import Skeleton
 
 __all__ = [
     "AnechoicDemixing",

@@ -7,14 +7,14 @@ import pytest
 
 @pytest.fixture(scope="session")
 def deepmimic():
-    from synergy_core.datasets import load_dataset
+    from synergy_core.io.datasets import load_dataset
 
     return load_dataset("deepmimic")
 
 
 @pytest.fixture(scope="session")
 def walk_take():
-    from synergy_core.datasets import load_dataset
+    from synergy_core.io.datasets import load_dataset
 
     return load_dataset("walk-take", clips=["test"])["test"]
 

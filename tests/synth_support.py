@@ -7,12 +7,12 @@ few iterations keep each fit to a second or two.
 
 from functools import cache
 
-from synergy_core import gait
-from synergy_core.datasets import load_dataset
+from synergy_core.body import gait
 from synergy_core.demixing import AnechoicDemixing, PCADemixing
 from synergy_core.demixing.datamatrix import StyleMatrix
 from synergy_core.demixing.evaluation import fit_matrix
-from synergy_core.model import SynergyModel
+from synergy_core.demixing.model import SynergyModel
+from synergy_core.io.datasets import load_dataset
 
 GAIT_CLIPS = ("walker/0walk_forward", "walker/turn_left0", "humanoid3d_run")
 ONE_SHOT_CLIP = "humanoid3d_punch"

@@ -12,12 +12,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from synergy_core.datasets import load_dataset
+from synergy_core.body.motion import Motion
+from synergy_core.body.rotations import euler_to_matrix, rotvec_to_matrix
+from synergy_core.body.skeleton import Skeleton
 from synergy_core.errors import DataFormatError
-from synergy_core.io.bvh import read_bvh, write_bvh
-from synergy_core.motion import Motion
-from synergy_core.rotations import euler_to_matrix, rotvec_to_matrix
-from synergy_core.skeleton import Skeleton
+from synergy_core.io.bvh import read_bvh
+from synergy_core.io.bvh_writer import write_bvh
+from synergy_core.io.datasets import load_dataset
 
 TAKES = ("test", "test2", "test3")
 

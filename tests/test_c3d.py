@@ -9,10 +9,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from synergy_core.datasets import load_dataset
+from synergy_core.body.markers import point_light_set
 from synergy_core.errors import DataFormatError
 from synergy_core.io.c3d import MarkerGapWarning, read_c3d, write_c3d, write_marker_csv
-from synergy_core.markers import point_light_set
+from synergy_core.io.datasets import load_dataset
 
 
 def _ezc3d_file(path, xyz, labels, rate=100.0, units="mm", residuals=None, y_screen=None):

@@ -5,7 +5,7 @@ import warnings
 import numpy as np
 import pytest
 
-from synergy_core.contraction import (
+from synergy_core.dynamics.contraction import (
     ContractionError,
     ContractionWarning,
     analyse,
@@ -14,9 +14,9 @@ from synergy_core.contraction import (
     oscillator_sup_lambda_max,
     sup_lambda_max_js,
 )
-from synergy_core.coupling import CouplingGraph, adjacency, laplacian
-from synergy_core.integrate import rk4_step
-from synergy_core.primitives import hopf, van_der_pol
+from synergy_core.dynamics.coupling import CouplingGraph, adjacency, laplacian
+from synergy_core.dynamics.integrate import rk4_step
+from synergy_core.dynamics.primitives import hopf, van_der_pol
 
 
 @pytest.mark.parametrize("n", [3, 4, 7, 12, 20])

@@ -5,16 +5,16 @@ import pandas as pd
 import pytest
 from distributed import LocalCluster
 
-from synergy_core.convergence import (
+from synergy_core.dynamics.convergence import (
     RATE_COLUMNS,
     ConvergenceError,
     angular_dispersion,
     fit_offset_rate,
     run,
-    sweep,
     sync_time,
-    thesis_examples,
 )
+from synergy_core.dynamics.sweep import sweep
+from synergy_core.dynamics.thesis_examples import thesis_examples
 
 
 def test_angular_dispersion_limits_and_small_spread():

@@ -3,16 +3,16 @@
 import numpy as np
 import pytest
 
-from synergy_core.coupling import (
+from synergy_core.dynamics.coupling import (
     CouplingError,
     CouplingGraph,
     PeriodicDrive,
     adjacency,
     laplacian,
 )
+from synergy_core.dynamics.integrate import rk4_step
+from synergy_core.dynamics.primitives import hopf
 from synergy_core.errors import SynergyError
-from synergy_core.integrate import rk4_step
-from synergy_core.primitives import hopf
 
 
 @pytest.mark.parametrize("topology", ["all-to-all", "chain", "ring", "star"])

@@ -3,12 +3,11 @@
 import numpy as np
 import pytest
 
-from synergy_core.coupling import CouplingGraph, adjacency
-from synergy_core.crowd import Crowd, CycleLibrary, Perturbation, StyleMorph
+from synergy_core.body.rotations import axis_angle_matrix
+from synergy_core.crowd import Crowd, CycleLibrary, Perturbation, StyleMorph, body_library
+from synergy_core.crowd.navigation import NavigationParams
+from synergy_core.dynamics.coupling import CouplingGraph, adjacency
 from synergy_core.errors import ConfigError
-from synergy_core.navigation import NavigationParams
-from synergy_core.rotations import axis_angle_matrix
-from synergy_core.scenario import body_library
 
 STILL = NavigationParams(gain_avoid=0.0, gain_predict=0.0)
 

@@ -4,10 +4,10 @@ import shutil
 import pandas as pd
 import pytest
 
-from synergy_core import datasets
 from synergy_core.cli import main
 from synergy_core.demixing.learning import DEEPMIMIC_GAIT
 from synergy_core.errors import DatasetError
+from synergy_core.io import datasets
 
 
 def test_registry_pins_every_file():

@@ -3,10 +3,10 @@ import json
 import numpy as np
 import pytest
 
+from synergy_core.body.kinematics import angles_to_rotations, forward_kinematics
+from synergy_core.body.motion import Motion
 from synergy_core.errors import DataFormatError
 from synergy_core.io.deepmimic import read_deepmimic
-from synergy_core.kinematics import angles_to_rotations, forward_kinematics
-from synergy_core.motion import Motion
 
 
 def test_every_clip_loads(deepmimic):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from synergy_core.following import (
+from synergy_core.crowd.following import (
     DistanceFrequencyCoupling,
     FollowingError,
     constant_profile,

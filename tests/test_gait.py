@@ -1,8 +1,7 @@
 import numpy as np
 import pytest
 
-from synergy_core.demixing.learning import DEEPMIMIC_GAIT
-from synergy_core.gait import (
+from synergy_core.body.gait import (
     CYCLE_COLUMNS,
     angles_to_motion,
     cycle_set,
@@ -11,6 +10,7 @@ from synergy_core.gait import (
     heading,
     one_shot_trial,
 )
+from synergy_core.demixing.learning import DEEPMIMIC_GAIT
 
 WALK_CLIPS = [c for c in DEEPMIMIC_GAIT if c != "humanoid3d_run"]
 

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from synergy_core.datasets import load_dataset
-from synergy_core.kinematics import angles_to_rotations, forward_kinematics
-from synergy_core.motion import Motion
+from synergy_core.body.kinematics import angles_to_rotations, forward_kinematics
+from synergy_core.body.motion import Motion
+from synergy_core.io.datasets import load_dataset
 
 
 @pytest.fixture(scope="module")

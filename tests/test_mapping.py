@@ -7,15 +7,15 @@ source s_j(t - tau)) to check the rotation H_ij and the learned f_j.
 import numpy as np
 import pytest
 
-from synergy_core.errors import SynergyError
-from synergy_core.mapping import (
+from synergy_core.dynamics.mapping import (
     SourceRegressor,
     SynergyMapping,
     delay_angles,
     delay_transform,
     phase_plane_scaling,
 )
-from synergy_core.primitives import limit_cycle, point_attractor_solution
+from synergy_core.dynamics.primitives import limit_cycle, point_attractor_solution
+from synergy_core.errors import SynergyError
 
 T = 100
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from synergy_core.datasets import load_dataset
-from synergy_core.markers import POINT_LIGHT_MARKERS, MarkerError, Markers, point_light_set
-from synergy_core.skeleton import Skeleton
+from synergy_core.body.markers import POINT_LIGHT_MARKERS, MarkerError, Markers, point_light_set
+from synergy_core.body.skeleton import Skeleton
+from synergy_core.io.datasets import load_dataset
 
 
 @pytest.fixture(scope="module")

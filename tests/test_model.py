@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from synergy_core import SynergyModel
+from synergy_core.body.skeleton import Skeleton
+from synergy_core.demixing.model import ModelError
 from synergy_core.demixing.shifts import circular_shift
 from synergy_core.errors import ModelFileError, SynergyError
-from synergy_core.model import ModelError
-from synergy_core.skeleton import Skeleton
 
 T, S, D, n = 40, 2, 3, 2
 

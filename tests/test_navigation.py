@@ -4,11 +4,8 @@ import numpy as np
 import pytest
 from scipy.spatial.distance import pdist, squareform
 
-from synergy_core.errors import ConfigError
-from synergy_core.navigation import (
-    Columns,
+from synergy_core.crowd.navigation import (
     NavigationParams,
-    Navigator,
     bearing,
     goal_term,
     heading_vector,
@@ -18,6 +15,9 @@ from synergy_core.navigation import (
     turn_morph,
     wrap_angle,
 )
+from synergy_core.crowd.navigator import Navigator
+from synergy_core.crowd.obstacles import Columns
+from synergy_core.errors import ConfigError
 
 P = NavigationParams()
 

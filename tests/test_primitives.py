@@ -3,9 +3,8 @@
 import numpy as np
 import pytest
 
-from synergy_core.errors import SynergyError
-from synergy_core.integrate import check_step, rk4_step
-from synergy_core.primitives import (
+from synergy_core.dynamics.integrate import check_step, rk4_step
+from synergy_core.dynamics.primitives import (
     hopf,
     limit_cycle,
     limit_cycle_period,
@@ -14,6 +13,7 @@ from synergy_core.primitives import (
     van_der_pol,
     van_der_pol_rate,
 )
+from synergy_core.errors import SynergyError
 
 
 def integrate(rhs, state, dt, n, *args):

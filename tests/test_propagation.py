@@ -7,12 +7,12 @@ import pandas as pd
 import pytest
 from synth_support import gait_cycles, gait_model
 
+from synergy_core.body.motion import Motion
+from synergy_core.dynamics.mapping import SynergyMapping
 from synergy_core.io.bvh import read_bvh
-from synergy_core.mapping import SynergyMapping
-from synergy_core.motion import Motion
-from synergy_core.propagation import foot_points, foot_skate, motion_foot_skate
-from synergy_core.recording import Recording, export
-from synergy_core.synthesis import OnlineGenerator
+from synergy_core.synthesis.generator import OnlineGenerator
+from synergy_core.synthesis.propagation import foot_points, foot_skate, motion_foot_skate
+from synergy_core.synthesis.recording import Recording, export
 
 DT = 1 / 120
 

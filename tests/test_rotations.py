@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from synergy_core import rotations as rot
+from synergy_core.body import rotations as rot
 
 
 @pytest.fixture

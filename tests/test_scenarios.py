@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from synergy_core import scenario as sc
+from synergy_core import crowd as sc
 from synergy_core.cli import main
 from synergy_core.errors import ConfigError
 

@@ -7,32 +7,29 @@ import pandas as pd
 import pytest
 from synth_support import gait_matrix, gait_model, one_shot_model, pca_model
 
+from synergy_core.body.kinematics import forward_kinematics
+from synergy_core.body.rotations import rotvec_to_matrix
 from synergy_core.cli import main
+from synergy_core.demixing.model import SynergyModel
+from synergy_core.dynamics.mapping import SynergyMapping
 from synergy_core.errors import SynergyError
 from synergy_core.io.bvh import read_bvh
-from synergy_core.kinematics import forward_kinematics
-from synergy_core.mapping import SynergyMapping
-from synergy_core.model import SynergyModel
-from synergy_core.morphing import (
+from synergy_core.synthesis.cycle_terms import HeadingFrameKinematics, gait_cycle_terms
+from synergy_core.synthesis.generator import OnlineGenerator
+from synergy_core.synthesis.morphing import (
     StyleSchedule,
     blend_styles,
     distance_eta,
     smoothstep,
     turning_eta,
 )
-from synergy_core.reconstruction import (
+from synergy_core.synthesis.reconstruction import (
     align_phase,
     online_cycle,
     reconstruction_table,
     unexplained_variance_pct,
 )
-from synergy_core.rotations import rotvec_to_matrix
-from synergy_core.sequences import continuity, morph_sequence
-from synergy_core.synthesis import (
-    HeadingFrameKinematics,
-    OnlineGenerator,
-    gait_cycle_terms,
-)
+from synergy_core.synthesis.sequences import continuity, morph_sequence
 
 DT = 1 / 120
 

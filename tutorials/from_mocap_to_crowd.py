@@ -22,9 +22,9 @@ def main(out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
 
     # 1. Data: clips are Motion objects; gait cycles are resampled to T = 100 samples.
-    from synergy_core import gait
-    from synergy_core.datasets import load_dataset
+    from synergy_core.body import gait
     from synergy_core.demixing.learning import DEEPMIMIC_GAIT
+    from synergy_core.io.datasets import load_dataset
 
     clips = load_dataset("deepmimic")
     cycles = gait.cycle_set({name: clips[name] for name in DEEPMIMIC_GAIT})
@@ -34,7 +34,7 @@ def main(out: Path) -> None:
     from synergy_core import AnechoicDemixing, PCADemixing
     from synergy_core.demixing.datamatrix import StyleMatrix
     from synergy_core.demixing.evaluation import fit_matrix
-    from synergy_core.model import SynergyModel
+    from synergy_core.demixing.model import SynergyModel
 
     matrix = StyleMatrix.from_cycle_set(cycles)
     anechoic = fit_matrix(AnechoicDemixing(n_sources=3, n_restarts=1, random_state=0), matrix)
@@ -45,12 +45,12 @@ def main(out: Path) -> None:
     model.save(out / "tutorial-model")
 
     # 3. Online synthesis: four walkers, their first oscillators coupled all-to-all.
-    from synergy_core.contraction import analyse
-    from synergy_core.convergence import angular_dispersion
-    from synergy_core.coupling import CouplingGraph
-    from synergy_core.crowd import GeneratorCrowd
-    from synergy_core.mapping import SynergyMapping
-    from synergy_core.synthesis import OnlineGenerator
+    from synergy_core.crowd.generator_crowd import GeneratorCrowd
+    from synergy_core.dynamics.contraction import analyse
+    from synergy_core.dynamics.convergence import angular_dispersion
+    from synergy_core.dynamics.coupling import CouplingGraph
+    from synergy_core.dynamics.mapping import SynergyMapping
+    from synergy_core.synthesis.generator import OnlineGenerator
 
     n, k, dt = 4, 1.0, 1 / 120
     print(analyse("all-to-all", n, k).as_dict()["holds"], "= contraction bound k*lambda2 > 1")

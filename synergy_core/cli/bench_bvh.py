@@ -43,12 +43,13 @@ def _python_lines(path: Path) -> list[list[float]]:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from synergy_core.io.bvh import read_bvh, write_bvh
+    from synergy_core.io.bvh import read_bvh
+    from synergy_core.io.bvh_writer import write_bvh
 
     if args.file:
         path = Path(args.file)
     else:
-        from synergy_core.datasets import fetch
+        from synergy_core.io.datasets import fetch
 
         path = fetch("walk-take")["test.bvh"]
     motion = read_bvh(path)

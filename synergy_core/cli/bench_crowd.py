@@ -29,8 +29,8 @@ def bench_crowd(n: int, steps: int, repeats: int, seed: int = 0) -> dict:
     """Median wall time of one crowd step for ``n`` avatars (see the module text)."""
     import numpy as np
 
-    from synergy_core.coupling import CouplingGraph, adjacency
-    from synergy_core.crowd import Crowd
+    from synergy_core.crowd.crowd import Crowd
+    from synergy_core.dynamics.coupling import CouplingGraph, adjacency
 
     rng = np.random.default_rng(seed)
     side = int(np.ceil(np.sqrt(n)))

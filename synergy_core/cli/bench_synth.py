@@ -41,7 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _median_step_s(model, mapping, n: int, steps: int, repeats: int) -> tuple[float, float]:
     """Median seconds per step of n avatars: (CPU time of this thread, wall clock)."""
-    from synergy_core.synthesis import OnlineGenerator
+    from synergy_core.synthesis.generator import OnlineGenerator
 
     rng = np.random.default_rng(0)
     gen = OnlineGenerator(
@@ -65,9 +65,9 @@ def stage_breakdown(model, mapping, n: int, steps: int) -> dict[str, float]:
     Each stage is timed alone, repeatedly (its data stay in cache), so the stages
     need not add up to the whole step exactly.
     """
-    from synergy_core.integrate import rk4_step
-    from synergy_core.primitives import van_der_pol
-    from synergy_core.synthesis import OnlineGenerator
+    from synergy_core.dynamics.integrate import rk4_step
+    from synergy_core.dynamics.primitives import van_der_pol
+    from synergy_core.synthesis.generator import OnlineGenerator
 
     rng = np.random.default_rng(0)
     gen = OnlineGenerator(
@@ -105,8 +105,8 @@ def stage_breakdown(model, mapping, n: int, steps: int) -> dict[str, float]:
 def _run(args) -> int:
     from threadpoolctl import threadpool_limits
 
-    from synergy_core.cli.synthesize import load_model
-    from synergy_core.mapping import SynergyMapping
+    from synergy_core.demixing.model_store import load_model
+    from synergy_core.dynamics.mapping import SynergyMapping
 
     try:
         counts = [int(c) for c in args.avatars.split(",")]

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from synergy_core.contraction import VDP_DEFAULTS, ContractionReport, analyse
-from synergy_core.coupling import TOPOLOGIES, CouplingError
+from synergy_core.dynamics.contraction import VDP_DEFAULTS, ContractionReport, analyse
+from synergy_core.dynamics.coupling import TOPOLOGIES, CouplingError
 
 
 def _load_adjacency(path: str) -> np.ndarray:

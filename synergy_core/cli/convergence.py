@@ -26,15 +26,10 @@ import numpy as np
 import pandas as pd
 
 from synergy_core.atomic import atomic_path
-from synergy_core.convergence import (
-    ConvergenceError,
-    SweepResult,
-    run,
-    slopes,
-    sweep,
-    thesis_examples,
-)
-from synergy_core.coupling import TOPOLOGIES
+from synergy_core.dynamics.convergence import ConvergenceError, run
+from synergy_core.dynamics.coupling import TOPOLOGIES
+from synergy_core.dynamics.sweep import SweepResult, slopes, sweep
+from synergy_core.dynamics.thesis_examples import thesis_examples
 
 
 def parse_ints(text: str) -> list[int]:

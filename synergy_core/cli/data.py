@@ -30,7 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _list(args) -> int:
-    from synergy_core.datasets import registry
+    from synergy_core.io.datasets import registry
 
     for name, s in registry().items():
         print(f"{name:10s} {s.requirement:18s} {s.description}")
@@ -38,7 +38,7 @@ def _list(args) -> int:
 
 
 def _fetch(args) -> int:
-    from synergy_core.datasets import fetch, spec
+    from synergy_core.io.datasets import fetch, spec
 
     paths = fetch(args.name)
     print(f"{args.name}: {len(paths)} files verified in {next(iter(paths.values())).parent}")
@@ -47,7 +47,7 @@ def _fetch(args) -> int:
 
 
 def _clip_info(name: str, clip) -> dict:
-    from synergy_core.motion import Motion
+    from synergy_core.body.motion import Motion
 
     if isinstance(clip, Motion):
         return {
@@ -69,8 +69,7 @@ def _clip_info(name: str, clip) -> dict:
 
 
 def _info(args) -> int:
-    from synergy_core.datasets import registry
-    from synergy_core.io import load_source
+    from synergy_core.io.datasets import load_source, registry
 
     clips = load_source(args.source)
     out = {"source": str(args.source), "clips": [_clip_info(n, c) for n, c in clips.items()]}
@@ -92,9 +91,9 @@ def _info(args) -> int:
 
 
 def _cycles(args) -> int:
-    from synergy_core.gait import CYCLE_COLUMNS, cycle_table
-    from synergy_core.io import load_source
-    from synergy_core.motion import Motion
+    from synergy_core.body.gait import CYCLE_COLUMNS, cycle_table
+    from synergy_core.body.motion import Motion
+    from synergy_core.io.datasets import load_source
 
     clips = {n: c for n, c in load_source(args.source).items() if isinstance(c, Motion)}
     table = cycle_table(clips)

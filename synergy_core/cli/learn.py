@@ -103,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
     from synergy_core.demixing.baselines import PCADemixing
     from synergy_core.demixing.evaluation import compare, fit_matrix
     from synergy_core.demixing.learning import learning_data
-    from synergy_core.model import SynergyModel
+    from synergy_core.demixing.model import SynergyModel
 
     n_range = parse_range(args.sources)
     data = learning_data(args.dataset, args.T)

@@ -20,8 +20,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _simulate(args) -> int:
-    from synergy_core import scenario as sc
-    from synergy_core.contraction import ContractionReport, ContractionWarning
+    from synergy_core import crowd as sc
+    from synergy_core.dynamics.contraction import ContractionReport, ContractionWarning
     from synergy_core.errors import ConfigError
 
     if args.list:

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from synergy_core.atomic import atomic_path
+from synergy_core.demixing.model_store import load_model, model_files
 from synergy_core.errors import SynergyError
 
 
@@ -60,62 +61,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_run)
 
 
-#: DeepMimic gait clips of the quick model that benchmarks use when given no model.
-QUICK_CLIPS = ("walker/0walk_forward", "walker/turn_left0", "walker/turn_right0", "humanoid3d_run")
-
-
-def model_files(folder: Path) -> dict[str, list[Path]]:
-    """SynergyModel headers (``*.json``) in a folder, by method."""
-    out: dict[str, list[Path]] = {}
-    for meta in sorted(folder.glob("*.json")):
-        try:
-            header = json.loads(meta.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
-            continue
-        if isinstance(header, dict) and header.get("format") == "synergy-lab model":
-            out.setdefault(str(header.get("method")), []).append(meta)
-    return out
-
-
-def load_model(path, method: str = "anechoic"):
-    """A SynergyModel from a file (stem, .npz or .json) or a folder of ``synergy learn``.
-
-    In a folder the one model of ``method`` is taken. ``path=None`` learns a quick
-    3-source anechoic model of the DeepMimic gait cycles (for benchmarks).
-    """
-    from synergy_core.model import SynergyModel
-
-    if path is None:
-        return quick_model()
-    path = Path(path)
-    if path.is_dir():
-        found = model_files(path).get(method, [])
-        if len(found) != 1:
-            raise SynergyError(
-                f"{path}: expected one {method} model file (*.json), found "
-                f"{len(found)}: {', '.join(p.name for p in found) or 'none'}; name the file"
-            )
-        path = found[0]
-    return SynergyModel.load(path)
-
-
-def quick_model():
-    """3 periodic anechoic sources from the DeepMimic walking, turning and running cycles."""
-    from synergy_core import gait
-    from synergy_core.datasets import load_dataset
-    from synergy_core.demixing import AnechoicDemixing
-    from synergy_core.demixing.datamatrix import StyleMatrix
-    from synergy_core.demixing.evaluation import fit_matrix
-    from synergy_core.model import SynergyModel
-
-    clips = load_dataset("deepmimic")
-    cycles = gait.cycle_set({c: clips[c] for c in QUICK_CLIPS})
-    matrix = StyleMatrix.from_cycle_set(cycles)
-    est = fit_matrix(AnechoicDemixing(n_sources=3, n_restarts=1, random_state=0), matrix)
-    provenance = {"dataset": "deepmimic", "clips": list(QUICK_CLIPS), "purpose": "benchmark"}
-    return SynergyModel.from_estimator(est, matrix, cycles.skeleton, "anechoic", provenance)
-
-
 def _styles(args) -> dict[str, str]:
     out = {}
     for role in ("straight", "turn", "run", "one-shot"):
@@ -126,10 +71,15 @@ def _styles(args) -> dict[str, str]:
 
 
 def _run(args) -> int:
-    from synergy_core.mapping import SynergyMapping
-    from synergy_core.propagation import motion_foot_skate, pelvis_vertical
-    from synergy_core.recording import export
-    from synergy_core.sequences import continuity, morph_sequence, pick_style, walk_sequence
+    from synergy_core.dynamics.mapping import SynergyMapping
+    from synergy_core.synthesis.propagation import motion_foot_skate, pelvis_vertical
+    from synergy_core.synthesis.recording import export
+    from synergy_core.synthesis.sequences import (
+        continuity,
+        morph_sequence,
+        pick_style,
+        walk_sequence,
+    )
 
     if not args.fps > 0 or not args.seconds > 0:
         raise SynergyError("--fps and --seconds must be positive")
@@ -210,11 +160,11 @@ def _run(args) -> int:
 
 
 def _reconstruction(args, model, style: str):
-    from synergy_core import gait
-    from synergy_core.datasets import load_dataset
+    from synergy_core.body import gait
     from synergy_core.demixing.datamatrix import StyleMatrix
     from synergy_core.demixing.learning import learning_data
-    from synergy_core.reconstruction import reconstruction_table
+    from synergy_core.io.datasets import load_dataset
+    from synergy_core.synthesis.reconstruction import reconstruction_table
 
     if args.pca_model:
         pca = load_model(args.pca_model, "pca")

@@ -1,7 +1,7 @@
 """The data matrix of demixing: rows (style, degree of freedom), columns time.
 
-Built from the gait cycles of :func:`synergy_core.gait.cycle_set` (each style's cycles
-averaged) and from one-shot trials (:func:`synergy_core.gait.one_shot_trial`). Rows
+Built from the gait cycles of :func:`synergy_core.body.gait.cycle_set` (each style's cycles
+averaged) and from one-shot trials (:func:`synergy_core.body.gait.one_shot_trial`). Rows
 are ordered style by style, DOF by DOF within a style, so the weights of a model
 reshape to (S, D, n).
 """
@@ -96,7 +96,7 @@ class StyleMatrix:
 
         Parameters
         ----------
-        cycles : synergy_core.gait.CycleSet
+        cycles : synergy_core.body.gait.CycleSet
         by : str
             Column of ``cycles.table`` that names the styles ("style" or "clip").
         mask : array_like of bool, shape (n_cycles,), optional
@@ -127,7 +127,7 @@ class StyleMatrix:
     def from_trials(
         cls, trials: dict[str, np.ndarray], dof_labels: list[str], period_s: dict[str, float]
     ) -> StyleMatrix:
-        """One-shot trials, name -> array (T, D) (:func:`synergy_core.gait.one_shot_trial`)."""
+        """One-shot trials, name -> array (T, D) (:func:`synergy_core.body.gait.one_shot_trial`)."""
         names = list(trials)
         return cls(
             np.stack([np.asarray(trials[n], float) for n in names]),

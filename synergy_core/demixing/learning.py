@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from synergy_core.body.skeleton import Skeleton
 from synergy_core.demixing.datamatrix import StyleMatrix, holdout_mask
 from synergy_core.demixing.validation import DemixingInputError
-from synergy_core.skeleton import Skeleton
 
 DEEPMIMIC_GAIT = (
     "walker/0walk_forward",
@@ -54,8 +54,8 @@ class LearningData:
 
 def learning_data(dataset: str, T: int = 100) -> LearningData:
     """Load ``dataset`` ("deepmimic" or "walk-take") and build its matrices."""
-    from synergy_core import gait
-    from synergy_core.datasets import load_dataset
+    from synergy_core.body import gait
+    from synergy_core.io.datasets import load_dataset
 
     if dataset not in DATASETS:
         raise DemixingInputError(f"unknown dataset {dataset!r}; use one of {DATASETS}")

@@ -5,7 +5,7 @@ wheels); it handles the binary variants (Intel/DEC/MIPS floats, integer and floa
 point storage, parameter groups) that a small parser of our own would not. It is
 an optional extra (``pip install 'synergy-lab[c3d]'``) and imported lazily.
 
-Conventions of the :class:`~synergy_core.markers.Markers` returned: metres (from
+Conventions of the :class:`~synergy_core.body.markers.Markers` returned: metres (from
 the ``POINT:UNITS`` parameter), y up. C3D files are usually z up (Vicon: the
 ``POINT:Y_SCREEN`` parameter is ``+Z``); they are turned into y up with
 ``(x, y, z) -> (x, z, -y)``, a proper rotation. Gaps (a negative residual, which
@@ -24,8 +24,8 @@ import numpy as np
 import pandas as pd
 
 from synergy_core.atomic import atomic_path
+from synergy_core.body.markers import MarkerError, Markers
 from synergy_core.errors import DataFormatError, require
-from synergy_core.markers import MarkerError, Markers
 
 UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 # (x, y, z) z-up -> (x, z, -y) y-up, and back

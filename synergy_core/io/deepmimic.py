@@ -29,10 +29,10 @@ from pathlib import Path
 
 import numpy as np
 
+from synergy_core.body.motion import Motion
+from synergy_core.body.rotations import axis_angle_matrix, quat_to_matrix
+from synergy_core.body.skeleton import Skeleton
 from synergy_core.errors import DataFormatError
-from synergy_core.motion import Motion
-from synergy_core.rotations import axis_angle_matrix, quat_to_matrix
-from synergy_core.skeleton import Skeleton
 
 # name, parent, offset (m), end site
 _JOINTS: list[tuple[str, str | None, tuple[float, float, float], bool]] = [

@@ -1,0 +1,209 @@
+"""Marker trajectories and point-light marker sets derived from any rig.
+
+A point-light display (Johansson 1973) shows a walker as a few dots on the major
+joints. :func:`point_light_set` finds those joints in any supported rig by
+joint-name rules (:mod:`synergy_core.body.anatomy`), so that the same 13 markers come
+out of the DeepMimic humanoid, the ``walk-take`` BVH rigs or a user's own file;
+:meth:`MarkerSet.positions` then reads them off forward-kinematics positions,
+vectorised over frames and avatars.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from synergy_core.body.anatomy import find_joint
+from synergy_core.body.motion import FrameTiming, Motion
+from synergy_core.body.skeleton import Skeleton
+from synergy_core.errors import SynergyError
+
+# marker label -> (anatomical part, side); the classic 13-dot point-light walker
+POINT_LIGHT_MARKERS: dict[str, tuple[str, str | None]] = {
+    "head": ("head", None),
+    **{
+        f"{side}_{part}": (part, side)
+        for part in ("shoulder", "elbow", "wrist", "hip", "knee", "ankle")
+        for side in ("left", "right")
+    },
+}
+# a marker whose own joint has no recognisable name sits at the distal end of the
+# segment before it: e.g. a rig whose forearm ends in an End Site has its wrist there
+_DISTAL_OF = {"wrist": "elbow", "elbow": "shoulder", "ankle": "knee", "knee": "hip"}
+
+
+class MarkerError(SynergyError, ValueError):
+    """Marker data are inconsistent, or markers cannot be mapped to a rig's joints."""
+
+
+@dataclass(frozen=True)
+class Markers(FrameTiming):
+    """Marker trajectories.
+
+    Parameters
+    ----------
+    labels : tuple of str, length M
+        Marker names, unique.
+    positions : ndarray, shape (F, M, 3)
+        Positions in metres, y up; NaN where a marker is missing (a gap).
+    fps : float
+        Frame rate in Hz.
+    name : str
+        Clip name.
+    provenance : dict
+        Where the data came from (``source``, ``format``, ...).
+    """
+
+    labels: tuple[str, ...]
+    positions: np.ndarray
+    fps: float
+    name: str = "markers"
+    provenance: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        labels = tuple(str(label) for label in self.labels)
+        positions = np.asarray(self.positions, dtype=float)
+        if positions.ndim != 3 or positions.shape[1:] != (len(labels), 3):
+            raise MarkerError(
+                f"marker positions must have shape (F, {len(labels)}, 3) for {len(labels)} "
+                f"labels, got {positions.shape}"
+            )
+        if len(set(labels)) != len(labels):
+            dup = sorted({label for label in labels if labels.count(label) > 1})
+            raise MarkerError(f"marker labels must be unique; repeated: {', '.join(dup)}")
+        if not self.fps > 0:
+            raise MarkerError(f"fps must be positive, got {self.fps}")
+        object.__setattr__(self, "labels", labels)
+        object.__setattr__(self, "positions", positions)
+
+    @property
+    def n_frames(self) -> int:
+        return self.positions.shape[0]
+
+    @property
+    def n_markers(self) -> int:
+        return self.positions.shape[1]
+
+    @property
+    def gaps(self) -> dict[str, int]:
+        """Number of frames in which each marker is missing (NaN), by label."""
+        missing = np.isnan(self.positions).any(axis=2).sum(axis=0)
+        return dict(zip(self.labels, missing.tolist(), strict=True))
+
+    def marker(self, label: str) -> np.ndarray:
+        """Trajectory of one marker, shape (F, 3)."""
+        try:
+            return self.positions[:, self.labels.index(label)]
+        except ValueError:
+            raise KeyError(f"no marker {label!r}; markers are {', '.join(self.labels)}") from None
+
+    def __repr__(self) -> str:
+        return (
+            f"<Markers {self.name!r}: {self.n_markers} markers, {self.n_frames} frames at "
+            f"{self.fps:g} fps ({self.duration:.2f} s)>"
+        )
+
+
+@dataclass(frozen=True)
+class MarkerSet:
+    """Markers placed on joints of one skeleton.
+
+    Parameters
+    ----------
+    labels : tuple of str, length M
+        Marker names (e.g. ``"left_knee"``).
+    joints : ndarray of int, shape (M,)
+        Index of the joint each marker sits on.
+    joint_names : tuple of str, length M
+        Names of those joints (for reports).
+    """
+
+    labels: tuple[str, ...]
+    joints: np.ndarray
+    joint_names: tuple[str, ...]
+
+    def positions(self, joint_positions: np.ndarray) -> np.ndarray:
+        """Marker positions from joint positions.
+
+        Parameters
+        ----------
+        joint_positions : ndarray, shape (..., J, 3)
+            World joint positions (e.g. :meth:`Motion.positions`), any leading axes
+            (frames, avatars).
+
+        Returns
+        -------
+        ndarray, shape (..., M, 3)
+        """
+        return np.asarray(joint_positions)[..., self.joints, :]
+
+    def markers(self, motion: Motion) -> Markers:
+        """The markers of a whole motion, by forward kinematics."""
+        return Markers(
+            labels=self.labels,
+            positions=self.positions(motion.positions()),
+            fps=motion.fps,
+            name=motion.name,
+            provenance={**motion.provenance, "markers_from": dict(zip(self.labels, self.joint_names,
+                                                                     strict=True))},
+        )
+
+
+def point_light_set(skeleton: Skeleton, overrides: dict[str, str] | None = None) -> MarkerSet:
+    """The 13-marker point-light set (head, shoulders, elbows, wrists, hips, knees, ankles).
+
+    Each marker is mapped to a joint by the name rules of :mod:`synergy_core.body.anatomy`
+    (DeepMimic ``left_knee``, BVH ``LeftLeg``, Blender ``shin.L``, ...). A marker whose
+    joint is not recognised sits on the only child of the joint of the segment before
+    it (e.g. the wrist on the End Site that ends the forearm).
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+    overrides : dict, optional
+        Marker label -> joint name, for rigs the rules do not cover.
+
+    Returns
+    -------
+    MarkerSet
+
+    Raises
+    ------
+    MarkerError
+        Naming every marker that could not be mapped (and the rig's joints).
+    """
+    overrides = overrides or {}
+    unknown = sorted(set(overrides) - set(POINT_LIGHT_MARKERS))
+    if unknown:
+        raise MarkerError(
+            f"overrides name unknown markers {', '.join(unknown)}; markers are "
+            f"{', '.join(POINT_LIGHT_MARKERS)}"
+        )
+    found: dict[str, int | None] = {}
+    for label, (part, side) in POINT_LIGHT_MARKERS.items():
+        if label in overrides:
+            try:
+                found[label] = skeleton.index(overrides[label])
+            except KeyError as err:
+                raise MarkerError(f"override for marker {label!r}: {err.args[0]}") from None
+        else:
+            found[label] = find_joint(skeleton, part, side)
+    for label, (part, side) in POINT_LIGHT_MARKERS.items():
+        if found[label] is None and part in _DISTAL_OF:
+            proximal = found.get(f"{side}_{_DISTAL_OF[part]}")
+            children = [] if proximal is None else skeleton.children(proximal)
+            if len(children) == 1:
+                found[label] = int(children[0])
+    missing = [label for label, j in found.items() if j is None]
+    if missing:
+        raise MarkerError(
+            f"point-light set: could not map marker(s) {', '.join(missing)} to joints of this "
+            f"rig (joints: {', '.join(skeleton.names)}); pass overrides={{marker: joint}}"
+        )
+    joints = np.array([found[label] for label in POINT_LIGHT_MARKERS], dtype=int)
+    return MarkerSet(
+        labels=tuple(POINT_LIGHT_MARKERS),
+        joints=joints,
+        joint_names=tuple(skeleton.names[j] for j in joints),
+    )

@@ -1,0 +1,53 @@
+"""Reading one motion file of any supported format, by its suffix."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from synergy_core.errors import DataFormatError
+
+MOTION_SUFFIXES = {".bvh": "bvh", ".txt": "deepmimic", ".json": "deepmimic"}
+MARKER_SUFFIXES = {".c3d": "c3d"}
+
+
+def read_motion(path: str | Path, format: str | None = None, name: str | None = None):
+    """Read one motion file.
+
+    Parameters
+    ----------
+    path : path-like
+    format : {"bvh", "deepmimic"}, optional
+        Guessed from the suffix when omitted.
+    name : str, optional
+        Clip name (default: file stem).
+    """
+    path = Path(path)
+    fmt = format or MOTION_SUFFIXES.get(path.suffix.lower())
+    if fmt == "bvh":
+        from synergy_core.io.bvh import read_bvh
+
+        motion = read_bvh(path)
+        return motion if name is None else _renamed(motion, name)
+    if fmt == "deepmimic":
+        from synergy_core.io.deepmimic import read_deepmimic
+
+        return read_deepmimic(path, name=name)
+    raise DataFormatError(
+        f"{path}: unknown motion format (suffix {path.suffix!r}); "
+        f"supported: {', '.join(sorted(MOTION_SUFFIXES | MARKER_SUFFIXES))}"
+    )
+
+
+def _renamed(motion, name: str):
+    from dataclasses import replace
+
+    return replace(motion, name=name)
+
+
+def read_any(path: Path):
+    """One motion (BVH, DeepMimic) or marker (C3D) file."""
+    if path.suffix.lower() == ".c3d":
+        from synergy_core.io.c3d import read_c3d
+
+        return read_c3d(path)
+    return read_motion(path)

@@ -1,0 +1,44 @@
+"""Main-job stage ``50-synthesis``: a synthesised morph sequence as BVH, CSV and table.
+
+Takes the model of the learn stage (``ctx.results["learn"]["model_dir"]``, or the
+folder ``<out>/model``); without one it learns the quick 3-source model of
+:func:`synergy_core.demixing.model_store.quick_model` and saves it beside the outputs.
+Then runs ``synergy synthesize`` on it: the straight -> turning -> run -> straight
+sequence (20 s, 6 s with ``--quick``) with its measured continuity, foot skating
+and the reconstruction table of straight walking.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from synergy_core.demixing.model_store import model_files, quick_model
+
+
+def _model_dir(ctx) -> Path:
+    learned = ctx.results.get("learn", {}).get("model_dir")
+    if learned:
+        return Path(learned)
+    default = Path(ctx.out) / "model"
+    if default.is_dir() and model_files(default).get("anechoic"):
+        return default
+    folder = Path(ctx.out) / "synthesis" / "model"
+    quick_model().save(folder / "anechoic")
+    ctx.report(f"   no learned model found: learned a quick one into {folder}")
+    return folder
+
+
+def stage(ctx) -> None:
+    """Pipeline stage: write ``<out>/synthesis/morph.{bvh,csv,json}`` and the table."""
+    from synergy_core.cli import main
+
+    out = Path(ctx.out) / "synthesis"
+    out.mkdir(parents=True, exist_ok=True)
+    model_dir = _model_dir(ctx)
+    bvh, table = out / "morph.bvh", out / "reconstruction.csv"
+    seconds = "6" if ctx.quick else "20"
+    argv = ["synthesize", str(model_dir), "--sequence", "morph", "--seconds", seconds]
+    argv += ["--out", str(bvh), "--reconstruction", str(table), "--dataset", ctx.dataset]
+    if main(argv) != 0:
+        raise RuntimeError(f"synergy {' '.join(argv)} failed")
+    ctx.results["synthesis"] = {"bvh": bvh, "csv": bvh.with_suffix(".csv"), "table": table}
