@@ -249,7 +249,7 @@ class Crowd:
             None if self.zone is None else self.zone.graph(np.ones(self.n, bool)),
         ):
             if graph is not None:
-                rate += abs(graph.k) * float(np.linalg.eigvalsh(graph.laplacian_)[-1])
+                rate += abs(graph.k) * graph.laplacian_max()
                 rate += graph.alpha
         return rate
 

@@ -111,8 +111,8 @@ class ZoneCoupling:
     ----------
     rect : tuple of float
         ``(x_min, x_max, z_min, z_max)``, metres.
-    adjacency : ndarray, shape (N, N)
-        Base graph over all avatars.
+    adjacency : ndarray or scipy sparse matrix, shape (N, N)
+        Base graph over all avatars (held sparse, or in closed form when complete).
     k, alpha : float
         Gains, 1/s.
     drive : PeriodicDrive, optional
@@ -134,14 +134,13 @@ class ZoneCoupling:
         x, z = positions[:, 0], positions[:, 1]
         return (x >= x0) & (x <= x1) & (z >= z0) & (z <= z1)
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_base", CouplingGraph(self.adjacency, self.k))  # sparse
+
     def graph(self, inside: np.ndarray) -> CouplingGraph:
         """The coupling graph of the avatars inside (edges to outside switched off)."""
-        mask = inside[:, None] & inside[None, :]
-        return CouplingGraph(
-            self.adjacency * mask,
-            self.k,
-            alpha=self.alpha if self.drive else 0.0,
-            leader_mask=inside.copy(),
+        return self._base.induced(
+            inside, alpha=self.alpha if self.drive else 0.0, leader_mask=inside.copy()
         )
 
 

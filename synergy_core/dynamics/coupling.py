@@ -11,6 +11,12 @@ feeds ``x_j`` into avatar ``i``), ``b_i`` marks the avatars the leader feeds, an
 ``x_0`` is the leader's state: another avatar or an external periodic drive
 (e.g. a beat), :class:`PeriodicDrive`. In matrix form the coupling is
 ``-k L x + alpha B (x_0 - x)`` with the graph Laplacian ``L = D - A`` (2.27).
+
+No N x N array is formed for a crowd: an all-to-all graph is applied in closed
+form, ``(L x)_i = N x_i - sum_j x_j``, every other graph as a sparse matrix, and the
+Laplacian eigenvalues of the named graphs come in closed form (DESIGN.md 6); the
+dense ``adjacency_`` and ``laplacian_`` are built only when asked for (small groups,
+contraction analysis).
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import sparse
 
 from synergy_core.errors import SynergyError
 
@@ -52,16 +59,7 @@ def adjacency(topology: str, n: int) -> np.ndarray:
     CouplingError
         Unknown topology, or ``n`` too small for it.
     """
-    if topology not in TOPOLOGIES:
-        raise CouplingError(
-            f"unknown coupling topology {topology!r}; choose one of {sorted(TOPOLOGIES)}"
-        )
-    if int(n) != n or n < TOPOLOGIES[topology]:
-        raise CouplingError(
-            f"a {topology} graph needs an integer number of avatars n >= "
-            f"{TOPOLOGIES[topology]}, got n = {n!r}"
-        )
-    n = int(n)
+    n = _check_topology(topology, n)
     a = np.zeros((n, n))
     i = np.arange(n)
     if topology == "all-to-all":
@@ -77,6 +75,64 @@ def adjacency(topology: str, n: int) -> np.ndarray:
         a[0, 1:] = 1.0
         a[1:, 0] = 1.0
     return a
+
+
+def _check_topology(topology: str, n) -> int:
+    if topology not in TOPOLOGIES:
+        raise CouplingError(
+            f"unknown coupling topology {topology!r}; choose one of {sorted(TOPOLOGIES)}"
+        )
+    if int(n) != n or n < TOPOLOGIES[topology]:
+        raise CouplingError(
+            f"a {topology} graph needs an integer number of avatars n >= "
+            f"{TOPOLOGIES[topology]}, got n = {n!r}"
+        )
+    return int(n)
+
+
+def sparse_adjacency(topology: str, n: int) -> sparse.csr_array:
+    """:func:`adjacency` of a chain, ring or star as a sparse matrix (O(n) memory).
+
+    All-to-all graphs have no sparse form; :class:`CouplingGraph` applies them in
+    closed form (:meth:`CouplingGraph.from_topology`).
+    """
+    n = _check_topology(topology, n)
+    i = np.arange(n)
+    if topology == "chain":
+        rows, cols = i[:-1], i[1:]
+    elif topology == "ring":
+        rows, cols = i, (i + 1) % n
+    elif topology == "star":
+        rows, cols = np.zeros(n - 1, int), i[1:]
+    else:
+        raise CouplingError("an all-to-all graph has no sparse adjacency; use from_topology")
+    r, c = np.concatenate([rows, cols]), np.concatenate([cols, rows])
+    a = sparse.csr_array((np.ones(len(r)), (r, c)), shape=(n, n))
+    a.sum_duplicates()  # a ring of 2 would double its one edge; rings need n >= 3
+    return a
+
+
+def laplacian_spectrum(topology: str, n: int) -> np.ndarray:
+    """Eigenvalues of the Laplacian of a named graph in closed form, ascending (DESIGN.md 6).
+
+    all-to-all: 0 and N (N - 1 times); chain: ``2 (1 - cos(pi q / N))``; ring:
+    ``2 (1 - cos(2 pi q / N))``, q = 0..N-1; star: 0, 1 (N - 2 times) and N.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+    """
+    n = _check_topology(topology, n)
+    q = np.arange(n)
+    if topology == "all-to-all":
+        lam = np.where(q == 0, 0.0, float(n))
+    elif topology == "chain":
+        lam = 2.0 * (1.0 - np.cos(np.pi * q / n))
+    elif topology == "ring":
+        lam = 2.0 * (1.0 - np.cos(2.0 * np.pi * q / n))
+    else:
+        lam = np.concatenate([[0.0], np.ones(n - 2), [float(n)]])
+    return np.sort(lam)
 
 
 def check_adjacency(a: np.ndarray, name: str = "adjacency") -> np.ndarray:
@@ -140,13 +196,33 @@ def _check_schedule(schedule: Sequence[tuple[float, float]] | None) -> np.ndarra
     return s
 
 
+def _check_sparse(a, name: str = "adjacency") -> sparse.csr_array:
+    """:func:`check_adjacency` for a scipy sparse matrix; returns it as CSR."""
+    a = sparse.csr_array(a, dtype=float)
+    if a.ndim != 2 or a.shape[0] != a.shape[1] or a.shape[0] < 1:
+        raise CouplingError(f"{name} must be a square (n, n) matrix, got shape {a.shape}")
+    a.sum_duplicates()
+    if not np.all(np.isfinite(a.data)):
+        raise CouplingError(f"{name} has non-finite entries")
+    if np.any(a.data < 0):
+        raise CouplingError(
+            f"{name} has negative link weights; the sign of the coupling belongs in the gain k"
+        )
+    if np.any(a.diagonal() != 0):
+        raise CouplingError(f"{name} must have a zero diagonal (no self-links)")
+    return a
+
+
 class CouplingGraph:
     """Diffusive coupling of N avatars with gain ``k``, plus a one-way leader (2.13, 2.33).
 
     Parameters
     ----------
-    adjacency : array_like, shape (N, N)
-        Link weights (see :func:`adjacency` for the named graphs).
+    adjacency : array_like or scipy sparse matrix, shape (N, N)
+        Link weights (see :func:`adjacency` for the named graphs). A dense
+        unit-weight complete graph is recognised and applied in closed form; any
+        other graph is stored sparse. For large crowds use :meth:`from_topology`,
+        which never forms an N x N array.
     k : float
         Coupling gain between avatars, 1/s. Negative values are allowed (thesis
         example 3, k = -2).
@@ -162,21 +238,42 @@ class CouplingGraph:
     Attributes
     ----------
     adjacency_, laplacian_ : ndarray, shape (N, N)
+        Dense matrices, built on first access (O(N^2): for small groups).
     leader_mask_ : ndarray of bool, shape (N,)
+    topology : str or None
+        The named graph (closed-form eigenvalues), or None.
     n : int
     """
 
     def __init__(
         self,
-        adjacency: np.ndarray,
+        adjacency,
         k: float,
         alpha: float = 0.0,
         leader_mask: np.ndarray | None = None,
         schedule: Sequence[tuple[float, float]] | None = None,
     ) -> None:
-        self.adjacency_ = check_adjacency(adjacency)
-        self.laplacian_ = laplacian(self.adjacency_)
-        self.n = self.adjacency_.shape[0]
+        self.topology: str | None = None
+        self._complete: np.ndarray | None = None  # members of a unit-weight complete graph
+        self._sparse: sparse.csr_array | None = None
+        if isinstance(adjacency, _Complete):
+            self._complete = adjacency.members
+            self.topology = adjacency.topology
+        elif sparse.issparse(adjacency):
+            self._sparse = _check_sparse(adjacency)
+        else:
+            dense = check_adjacency(adjacency)
+            n = dense.shape[0]
+            if n > 1 and np.array_equal(dense, 1.0 - np.eye(n)):
+                self._complete = np.ones(n, bool)
+                self.topology = "all-to-all"
+            else:
+                self._sparse = sparse.csr_array(dense)
+        if self._sparse is not None:
+            self._degree = np.asarray(self._sparse.sum(axis=1)).ravel()
+            self.n = self._sparse.shape[0]
+        else:
+            self.n = len(self._complete)
         for name, value in (("k", k), ("alpha", alpha)):
             if not np.isfinite(value):
                 raise CouplingError(f"coupling gain {name} must be a finite number, got {value!r}")
@@ -198,14 +295,74 @@ class CouplingGraph:
 
     @classmethod
     def from_topology(cls, topology: str, n: int, k: float, **kwargs) -> CouplingGraph:
-        """Build the coupling of a named topology (see :func:`adjacency`)."""
-        return cls(adjacency(topology, n), k, **kwargs)
+        """Build the coupling of a named topology (see :func:`adjacency`), O(n) memory."""
+        if topology == "all-to-all":
+            graph = cls(_Complete(np.ones(_check_topology(topology, n), bool)), k, **kwargs)
+        else:
+            graph = cls(sparse_adjacency(topology, n), k, **kwargs)
+        graph.topology = topology
+        return graph
+
+    def induced(
+        self, members: np.ndarray, alpha: float = 0.0, leader_mask: np.ndarray | None = None
+    ) -> CouplingGraph:
+        """The graph with only the links between ``members`` (bool (N,)), same gain k.
+
+        Links to or from the other avatars are switched off; they stay in the graph
+        (their rows are zero). ``alpha`` and ``leader_mask`` as in the constructor.
+        """
+        members = np.asarray(members, bool)
+        if self._complete is not None:
+            adj = _Complete(self._complete & members, None)
+        else:
+            keep = sparse.diags_array(members.astype(float))
+            adj = sparse.csr_array(keep @ self._sparse @ keep)
+        return CouplingGraph(adj, self.k, alpha=alpha, leader_mask=leader_mask)
+
+    @property
+    def adjacency_(self) -> np.ndarray:
+        if self._sparse is not None:
+            return self._sparse.toarray()
+        m = self._complete.astype(float)
+        a = np.outer(m, m)
+        np.fill_diagonal(a, 0.0)
+        return a
+
+    @property
+    def laplacian_(self) -> np.ndarray:
+        return laplacian(self.adjacency_)
+
+    def laplacian_max(self) -> float:
+        """Largest eigenvalue of the Laplacian (closed form for the named graphs and
+        all-to-all groups, else a sparse eigensolver)."""
+        if self._complete is not None:
+            m = int(self._complete.sum())
+            return float(m) if m > 1 else 0.0
+        if self.topology is not None:
+            return float(laplacian_spectrum(self.topology, self.n)[-1])
+        if self.n <= 64:
+            return float(np.linalg.eigvalsh(laplacian(self._sparse.toarray()))[-1])
+        from scipy.sparse.linalg import eigsh
+
+        lap = sparse.diags_array(self._degree) - self._sparse
+        return float(eigsh(lap, k=1, which="LA", return_eigenvectors=False)[0])
 
     def active(self, t: float) -> bool:
         """Whether the couplings are switched on at time ``t`` (s)."""
         if self.schedule is None:
             return True
         return bool(np.any((self.schedule[:, 0] <= t) & (t < self.schedule[:, 1])))
+
+    def laplacian_product(self, states: np.ndarray) -> np.ndarray:
+        """``L x`` over the avatar axis -2 of states (..., N, D), without forming L."""
+        if self._complete is not None:
+            m = self._complete.astype(float)[:, None]
+            total = np.sum(m * states, axis=-2, keepdims=True)
+            return m * (m.sum() * states - total)
+        x = np.moveaxis(states, -2, 0)
+        flat = x.reshape(self.n, -1)
+        lx = self._degree[:, None] * flat - self._sparse @ flat
+        return np.moveaxis(lx.reshape(x.shape), 0, -2)
 
     def force(
         self, states: np.ndarray, leader_state: np.ndarray | None = None, t: float = 0.0
@@ -238,13 +395,21 @@ class CouplingGraph:
             )
         if not self.active(t):
             return np.zeros_like(states)
-        out = -self.k * (self.laplacian_ @ states)
+        out = -self.k * self.laplacian_product(states)
         if self.alpha > 0:
             if leader_state is None:
                 raise CouplingError("alpha > 0 needs the leader_state x_0")
             x0 = np.asarray(leader_state, dtype=float)[..., None, :]
             out = out + self.alpha * self.leader_mask_[:, None] * (x0 - states)
         return out
+
+
+@dataclass(frozen=True)
+class _Complete:
+    """A unit-weight complete graph over the ``members`` (bool (N,)) of N avatars."""
+
+    members: np.ndarray
+    topology: str | None = "all-to-all"
 
 
 @dataclass(frozen=True)
