@@ -44,6 +44,13 @@ MAX_MEAN_ERROR = 12.0
 FRAME_NAME = re.compile(r"frame_\d{6}\.png")
 
 
+#: Operating-system errors looked for in the encoder's messages.
+_OS_CAUSES = tuple(
+    os.strerror(e) for e in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EFBIG, errno.EACCES,
+                             errno.EIO)
+)  # fmt: skip
+
+
 class OutputError(SynergyError, OSError):
     """An output could not be written, or was written wrong; the message names the path."""
 
@@ -231,6 +238,10 @@ def encode_mp4(
             log.seek(0)
             lines = log.read().decode(errors="replace").strip().splitlines()
             why = lines[-1] if lines else "no message"
+            for cause in _OS_CAUSES:  # the operating system's reason, where ffmpeg gave one
+                if any(cause in line for line in lines):
+                    why = f"{cause} ({why})"
+                    break
             if status == -signal.SIGXFSZ:
                 why = "killed by SIGXFSZ (file-size limit)"
             elif status < 0:

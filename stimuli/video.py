@@ -162,14 +162,12 @@ def write_video_temp(
             count = _encode_png(iter(ends), tmp)
             verify_png_sequence(tmp, count, ends.first, ends.last, label=path)
         digest = sha256_of(tmp)
-    except OutputError:
+    except BaseException as err:
         discard(tmp)
-        raise
-    except OSError as err:
-        discard(tmp)
-        raise os_error(err, path) from None
-    except BaseException:
-        discard(tmp)
+        if hasattr(iterator, "close"):
+            iterator.close()  # a renderer's frame generator releases its context now
+        if isinstance(err, OSError) and not isinstance(err, OutputError):
+            raise os_error(err, path) from None
         raise
     return VideoInfo(tmp, count, float(fps), size[1], size[0], digest)
 

@@ -9,21 +9,18 @@
   not each worker, decides what to keep.
 - Each worker asks the kernel for SIGTERM when its parent dies
   (``prctl(PR_SET_PDEATHSIG)``, Linux), so a SIGKILLed batch leaves no worker running.
-- :func:`sigterm_as_interrupt` makes SIGTERM in the parent behave like Ctrl-C.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
-import contextlib
 import ctypes
 import multiprocessing
 import os
 import signal
 import sys
-import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 
 #: Seconds a worker has, after SIGTERM, to clean up before it is killed.
 GRACE_S = 5.0
@@ -100,20 +97,3 @@ class WorkerPool:
             self._pool.shutdown(wait=True)
         else:
             self.stop()
-
-
-@contextlib.contextmanager
-def sigterm_as_interrupt() -> Iterator[None]:
-    """While the block runs, SIGTERM raises :class:`KeyboardInterrupt` (main thread only)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def interrupt(signum: int, frame) -> None:
-        raise KeyboardInterrupt(f"stopped by {signal.Signals(signum).name}")
-
-    previous = signal.signal(signal.SIGTERM, interrupt)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)

@@ -1,14 +1,25 @@
-"""TOML configuration validated on load: every error names the file and the key.
+"""TOML configuration and numbers validated on entry: every error names the key or option.
 
 :class:`Table` wraps one TOML table with its place in the file (``path [group] #2``), reads
 typed values with defaults and checks, and refuses unknown keys (:meth:`Table.done`).
+
+Numbers a user gives (command-line options, TOML keys, file headers) pass :func:`check`
+or an :func:`option` type, so a non-finite, non-positive or absurd value stops the command
+with one line naming the option or key and the accepted range (``argument --fps: '1e6'
+is not a finite number from 1 to 1000``), instead of a traceback later or a silently
+wrong result; :func:`fits_in_memory` refuses up front what would not fit, saying how much
+it would need.
 """
 
 from __future__ import annotations
 
+import argparse
+import math
+import os
+
 import numpy as np
 
-from synergy_core.errors import ConfigError
+from synergy_core.errors import ConfigError, SynergyError
 
 
 class Table:
@@ -86,3 +97,118 @@ class Table:
         if unknown:
             raise ConfigError(f"{self.where}: unknown key(s) {unknown}")
 
+
+class RangeError(SynergyError, ValueError):
+    """A number is not finite, of the wrong kind, or outside its accepted range."""
+
+
+class MemoryLimitError(SynergyError, MemoryError):
+    """A request would need more memory than the machine has available."""
+
+
+def _range_text(lo: float | None, hi: float | None, lo_open: bool, integer: bool) -> str:
+    kind = "an integer" if integer else "a finite number"
+    if lo is not None and hi is not None:
+        if lo_open:
+            return f"{kind} above {lo:g} and up to {hi:g}"
+        return f"{kind} from {lo:g} to {hi:g}"
+    if lo is not None:
+        return f"{kind} {'above' if lo_open else 'of at least'} {lo:g}"
+    if hi is not None:
+        return f"{kind} up to {hi:g}"
+    return kind
+
+
+def check(
+    value,
+    name: str,
+    lo: float | None = None,
+    hi: float | None = None,
+    *,
+    lo_open: bool = False,
+    integer: bool = False,
+):
+    """Return ``value`` (as float, or int with ``integer``) if it is in range.
+
+    Parameters
+    ----------
+    value : int, float or str
+        The number (a string is parsed).
+    name : str
+        What to call it in the message: ``--fps``, ``render.duration_s``, ``file.c3d:
+        header rate``.
+    lo, hi : float, optional
+        Accepted range, inclusive (``lo`` exclusive with ``lo_open``).
+    integer : bool
+        Only whole numbers are accepted.
+
+    Raises
+    ------
+    RangeError
+        Naming ``name``, the value and the accepted range.
+    """
+    expect = _range_text(lo, hi, lo_open, integer)
+    if isinstance(value, bool):
+        raise RangeError(f"{name} {value!r}: must be {expect}")
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise RangeError(f"{name} {value!r}: must be {expect}") from None
+    bad = not math.isfinite(number)
+    bad = bad or (lo is not None and (number <= lo if lo_open else number < lo))
+    bad = bad or (hi is not None and number > hi)
+    if integer and not bad:
+        bad = number != int(number)
+    if bad:
+        raise RangeError(f"{name} {value!r}: must be {expect}")
+    return int(number) if integer else number
+
+
+def option(
+    lo: float | None = None,
+    hi: float | None = None,
+    *,
+    lo_open: bool = False,
+    integer: bool = False,
+):
+    """An ``argparse`` ``type=`` callable applying :func:`check` (argparse names the option)."""
+
+    def parse(text: str):
+        try:
+            return check(text, "value", lo, hi, lo_open=lo_open, integer=integer)
+        except RangeError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not {_range_text(lo, hi, lo_open, integer)}"
+            ) from None
+
+    parse.__name__ = "integer" if integer else "number"
+    parse.accepted = (lo, hi, lo_open, integer)  # read by the tests of every option
+    return parse
+
+
+def available_bytes() -> int:
+    """Memory the system can give now (``MemAvailable``), bytes."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+
+
+def fits_in_memory(n_bytes: float, what: str) -> None:
+    """Refuse up front a request needing more than the available memory.
+
+    Raises
+    ------
+    MemoryLimitError
+        Saying what needs how much and how much is available.
+    """
+    free = available_bytes()
+    if n_bytes > free:
+        raise MemoryLimitError(
+            f"{what} would need {n_bytes / 2**30:.3g} GiB of memory; {free / 2**30:.3g} GiB "
+            "is available. Ask for less (shorter, fewer, smaller)."
+        )

@@ -10,7 +10,11 @@ imports ``stimuli`` or ``experiments``; they plug themselves in.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
 import sys
+import threading
+from collections.abc import Iterator
 from importlib.metadata import entry_points
 
 from synergy_core.errors import SynergyError
@@ -60,10 +64,37 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0
     try:
-        return int(args.func(args) or 0)
+        with sigterm_as_interrupt():
+            return int(args.func(args) or 0)
     except SynergyError as err:
         print(f"synergy: error: {err}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as stop:  # Ctrl-C, or SIGTERM
+        print(f"synergy: interrupted ({str(stop) or 'Ctrl-C'}); finished outputs are kept",
+              file=sys.stderr)  # fmt: skip
+        return 130
+    except OSError as err:  # the operating system refused: one line, the path and the cause
+        where = f"{err.filename}: " if err.filename else ""
+        print(f"synergy: error: {where}{err.strerror or err}", file=sys.stderr)
+        return 1
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """While a command runs in the main thread, SIGTERM stops it as Ctrl-C does, so that
+    its clean-up (temporary files, worker processes) runs before it exits."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, frame) -> None:
+        raise KeyboardInterrupt(f"stopped by {signal.Signals(signum).name}")
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":
