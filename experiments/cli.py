@@ -148,15 +148,20 @@ def _run(args) -> int:
     check_factors(design, stimset)
     import os
 
+    simulate = args.simulate
+
+    def make_session(participant: str, label: str, info: dict) -> Session:
+        s = Session(design, participant, label, args.out, stimset, simulate=simulate,
+                    resume=args.resume)  # fmt: skip
+        s.participant_info = info
+        return s
+
+    # everything is checked before the window opens (with --participant, before the display)
+    session = None if args.participant is None else make_session(args.participant, args.session, {})
     xvfb = not os.environ.get("DISPLAY")
     with display_or_xvfb():
-        participant, session_label, info = args.participant, args.session, {}
-        if participant is None:
-            participant, session_label, info = _ask_participant(design)
-        simulate = args.simulate
-        session = Session(design, participant, session_label, args.out, stimset,
-                          simulate=simulate, resume=args.resume)  # fmt: skip
-        session.participant_info = info
+        if session is None:
+            session = make_session(*_ask_participant(design))
         session.paths.folder.mkdir(parents=True, exist_ok=True)
         inject = simulate is not None and args.simulate_input == "xdotool"
         display = Display(design, args.window or design.display["window"], session.paths.log,

@@ -147,7 +147,7 @@ class Display:
                 return
             _xdotool(["sleep", f"{answer_after_s:.3f}", "key", wait_key])
         while True:
-            keys = self.kb.getKeys([wait_key, "escape"], waitRelease=False)
+            keys = self.kb.getKeys([wait_key, "escape"], waitRelease=True)
             if any(k.name == "escape" for k in keys):
                 raise SessionAborted
             if keys:
@@ -204,7 +204,8 @@ class Display:
             k = int(round((target - t0) / self.D))
         offset = self._timed(lambda: None, tl["blank_s"], "blank", log)
         stim.close()
-        stats = stimulus_stats(flips, self.D)
+        stats = stimulus_stats([None if f[3] is None else f[3] / 1e3 for f in frames
+                                if f[6] == "stimulus"], self.D)  # fmt: skip
         if answer is not None and not self.inject:  # direct: the model's answer and time
             r_onset = t0 if respond_now else self._respond(None, None, True, log, once=True)[2]
             response, key_time = answer.value, r_onset + answer.rt_s
@@ -239,7 +240,13 @@ class Display:
         return ("yes", "no")[i] if kind == "yesno" else ("left", "right")[i]
 
     def _poll(self, keys: list[str], stim: TrialStimulus, frame: int):
-        for key in self.kb.getKeys(keys + ["escape"], waitRelease=False):
+        """The first answer key since the last poll, and its key-down time.
+
+        Keys are taken once released (``waitRelease=True``): with ``waitRelease=False`` a
+        press whose release arrives before the next poll is never reported (PsychoPy
+        2026.2.5 marks the same KeyPress released). The time is still the key-down time.
+        """
+        for key in self.kb.getKeys(keys + ["escape"], waitRelease=True):
             if key.name == "escape":
                 raise SessionAborted
             stim.on_key(key.name, key.tDown, frame)
@@ -264,7 +271,8 @@ class Display:
                                    units="pix", labelHeight=18)  # fmt: skip
             self.slider = slider
         self.text.text = opts["question"] or self._prompt()
-        self.kb.clearEvents()
+        if not self.design.timeline["respond_during_stimulus"]:
+            self.kb.clearEvents()  # else a key since the onset still counts
         window = self.design.timeline["response_window_s"]
         target = self.predicted_flip()
         onset = None

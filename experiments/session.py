@@ -102,8 +102,9 @@ class SyntheticPresenter:
         self.t = max(offset, r_onset + answer.rt_s) + tl["feedback_s"]
         frames = [(trial, i, f, self.D * 1e3 if i else None, 0, i * self.D, "stimulus")
                   for i, f in enumerate(flips)]  # fmt: skip
+        stats = stimulus_stats([None] + [self.D] * (n - 1), self.D)
         return TrialResult(float(t0), float(offset), float(r_onset), answer.value, float(rt),
-                           stimulus_stats(list(flips), self.D), frames)  # fmt: skip
+                           stats, frames)  # fmt: skip
 
 
 class Session:

@@ -103,12 +103,15 @@ def wait_until(t: float, clock) -> None:
         pass
 
 
-def stimulus_stats(flips_s: list[float], refresh_s: float) -> dict:
-    """n_frames, n_dropped and the interval mean / max (ms) of a stimulus's flips."""
-    flips = np.asarray(flips_s, float)
-    iv = np.diff(flips)
+def stimulus_stats(intervals_s: list[float | None], refresh_s: float) -> dict:
+    """n_frames, n_dropped and the interval mean / max (ms) of a stimulus's flips.
+
+    ``intervals_s`` holds, per stimulus flip, the time since the previous flip of the
+    trial (the onset's: since the last fixation flip; None when there was none).
+    """
+    iv = np.asarray([i for i in intervals_s if i is not None], float)
     return {
-        "n_frames": int(flips.size),
+        "n_frames": len(intervals_s),
         "n_dropped": int(sum(missed_refreshes(i, refresh_s) for i in iv)),
         "frame_interval_ms_mean": float(iv.mean() * 1e3) if iv.size else None,
         "frame_interval_ms_max": float(iv.max() * 1e3) if iv.size else None,
