@@ -353,8 +353,7 @@ class Crowd:
     def _begin_step(self):
         """Neighbour pairs, the closest distance so far, style weights and frequencies."""
         pairs = neighbour_pairs(self.positions, self.navigator.params.predict_range_m)
-        if len(pairs.dist):
-            self.min_distance_m = min(self.min_distance_m, float(pairs.dist.min()))
+        self.min_distance_m = min(self.min_distance_m, pairs.min_distance())
         self.weights = self._style_weights()
         self.omega = self._frequency()
         return pairs

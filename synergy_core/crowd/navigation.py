@@ -14,8 +14,9 @@ The thesis combines the three terms linearly; the gains g are that linear
 combination (all 1 in eq. 5.7 as printed). Obstacles j are the other avatars and
 static columns (distance measured to the column surface). A repeller is zero where
 the obstacle is behind (|phi_ij - phi_i| >= pi/2) or far (beyond 4 m for h_avoid,
-8 m for h_pcoll). Neighbour pairs come from :class:`scipy.spatial.cKDTree` within
-the 8 m cut-off; every term is evaluated for all pairs at once.
+8 m for h_pcoll). Neighbour pairs within the 8 m cut-off come from a compiled cell
+search, each unordered pair once, and the pair terms are compiled loops over them
+(:mod:`synergy_core.crowd.pair_kernels`; tests compare them with the array form).
 
 Two additions make crowds collision- and deadlock-free (not in the thesis, which
 steers only): a walking-speed control that slows an avatar with another avatar in
@@ -36,10 +37,11 @@ turn increases phi.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
-from scipy.spatial import cKDTree
 
+from synergy_core.crowd import pair_kernels
 from synergy_core.errors import ConfigError
 
 
@@ -201,34 +203,66 @@ def angular_half_width(radius: np.ndarray | float, distance: np.ndarray) -> np.n
     return np.arcsin(np.clip(radius / np.maximum(distance, 1e-9), 0.0, 1.0))
 
 
-@dataclass(frozen=True)
 class Pairs:
-    """Ordered pairs (i, j), i != j, of neighbouring avatars with their geometry.
+    """Neighbouring avatars: every unordered pair (a, b) once, geometry on demand.
+
+    Parameters
+    ----------
+    positions : ndarray, shape (N, 2)
+        Floor positions the pairs were found at, metres.
+    a, b : ndarray of int, shape (P,)
+        The two avatars of each pair.
 
     Attributes
     ----------
-    i, j : ndarray of int, shape (P,)
-        Both orders of every unordered pair: the second half of the arrays is the
-        first half with i and j swapped (kept by :meth:`within`).
-    d : ndarray, shape (P, 2)
+    i, j : ndarray of int, shape (2P,)
+        Both orders of every pair, (a, b) then (b, a): the ordered pairs (i, j), i != j.
+    d : ndarray, shape (2P, 2)
         ``p_j - p_i``, metres.
-    dist : ndarray, shape (P,)
+    dist : ndarray, shape (2P,)
         ``|d|``, metres.
     """
 
-    i: np.ndarray
-    j: np.ndarray
-    d: np.ndarray
-    dist: np.ndarray
+    def __init__(self, positions: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
+        self.positions = positions
+        self.a = a
+        self.b = b
+
+    @cached_property
+    def i(self) -> np.ndarray:
+        return np.concatenate([self.a, self.b])
+
+    @cached_property
+    def j(self) -> np.ndarray:
+        return np.concatenate([self.b, self.a])
+
+    @cached_property
+    def d(self) -> np.ndarray:
+        return self.positions[self.j] - self.positions[self.i]
+
+    @cached_property
+    def dist(self) -> np.ndarray:
+        return np.sqrt(np.einsum("pa,pa->p", self.d, self.d))
+
+    def __len__(self) -> int:
+        return len(self.a)
+
+    def min_distance(self) -> float:
+        """Smallest distance between the avatars of a pair, metres (inf without pairs)."""
+        if not len(self.a):
+            return np.inf
+        d = self.positions[self.b] - self.positions[self.a]
+        return float(np.sqrt(np.einsum("pa,pa->p", d, d).min()))
 
     def within(self, radius: float) -> Pairs:
         """The pairs closer than ``radius`` metres."""
-        k = self.dist <= radius
-        return Pairs(self.i[k], self.j[k], self.d[k], self.dist[k])
+        d = self.positions[self.b] - self.positions[self.a]
+        k = np.einsum("pa,pa->p", d, d) <= radius * radius
+        return Pairs(self.positions, self.a[k], self.b[k])
 
 
 def neighbour_pairs(positions: np.ndarray, radius: float) -> Pairs:
-    """All ordered pairs of avatars closer than ``radius`` metres (cKDTree), with geometry.
+    """All pairs of avatars closer than ``radius`` metres (a compiled cell search).
 
     Parameters
     ----------
@@ -240,25 +274,53 @@ def neighbour_pairs(positions: np.ndarray, radius: float) -> Pairs:
     -------
     Pairs
     """
-    pairs = cKDTree(positions).query_pairs(radius, output_type="ndarray")
-    i = np.concatenate([pairs[:, 0], pairs[:, 1]])
-    j = np.concatenate([pairs[:, 1], pairs[:, 0]])
-    d = positions[j] - positions[i]
-    return Pairs(i, j, d, np.sqrt(np.einsum("pa,pa->p", d, d)))
+    positions = np.ascontiguousarray(positions, dtype=float)
+    if len(positions) < 2:
+        empty = np.zeros(0, np.int64)
+        return Pairs(positions, empty, empty)
+    return Pairs(positions, *pair_kernels.unordered_pairs(positions, float(radius)))
+
+
+def pair_repellers(
+    phi: np.ndarray,
+    velocities: np.ndarray,
+    pairs: Pairs,
+    params: NavigationParams,
+    avoid: bool = True,
+    predict: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The sums of :func:`avoid_avatars` and :func:`predict_collisions` in one pass.
+
+    Returns
+    -------
+    avoid, predict : ndarray, shape (N,)
+        Zero where switched off.
+    """
+    return pair_kernels.heading_terms(
+        np.ascontiguousarray(phi, dtype=float),
+        pairs.positions,
+        np.ascontiguousarray(velocities, dtype=float),
+        pairs.a,
+        pairs.b,
+        params.sigma_phi,
+        params.sigma_d,
+        params.avoid_range_m,
+        params.predict_range_m,
+        params.pass_bias,
+        params.body_radius_m,
+        avoid,
+        predict,
+    )
 
 
 def avoid_avatars(phi: np.ndarray, pairs: Pairs, params: NavigationParams) -> np.ndarray:
-    """sum_j h_avoid(i, j) over neighbour avatars, eq. 5.9 (with ``pass_bias``); shape (N,)."""
-    near = pairs.within(params.avoid_range_m)
-    h = repeller(
-        phi[near.i],
-        bearing(near.d) + params.pass_bias,
-        near.dist,
-        params,
-        params.avoid_range_m,
-        angular_half_width(2 * params.body_radius_m, near.dist),
-    )
-    return np.bincount(near.i, weights=h, minlength=len(phi))
+    """sum_j h_avoid(i, j) over neighbour avatars, eq. 5.9 (with ``pass_bias``); shape (N,).
+
+    The repeller of :func:`repeller` for the pairs within ``avoid_range_m``, with the
+    angular half-width of two body radii (:func:`angular_half_width`), summed per
+    avatar over both orders of each pair (compiled, :mod:`.pair_kernels`).
+    """
+    return pair_repellers(phi, np.zeros((len(phi), 2)), pairs, params, predict=False)[0]
 
 
 def predict_collisions(
@@ -271,26 +333,9 @@ def predict_collisions(
     ``tau = -(v_ij . d_ij) / (v_ij . v_ij)`` with miss distance ``|d_ij + v_ij tau|``.
     The repeller sits at j's predicted position ``p_j + v_j tau`` (its bearing from
     i, plus ``pass_bias``), weighted by the miss distance; zero for pairs not approaching.
+    Each unordered pair is evaluated once for both avatars (compiled, :mod:`.pair_kernels`).
     """
-    half = len(pairs.i) // 2  # (i, j) and (j, i) share tau and the miss distance
-    a, b, d = pairs.i[:half], pairs.j[:half], pairs.d[:half]
-    v = velocities[b] - velocities[a]
-    vd = np.einsum("pa,pa->p", v, d)
-    vv = np.einsum("pa,pa->p", v, v)
-    k = np.flatnonzero((vd < 0) & (vv > 1e-12))
-    a, b, d, v = a[k], b[k], d[k], v[k]
-    tau = (-vd[k] / vv[k])[:, None]
-    miss = np.linalg.norm(d + v * tau, axis=-1)
-    i = np.concatenate([a, b])
-    ahead = np.concatenate([d + velocities[b] * tau, velocities[a] * tau - d])
-    h = repeller(
-        phi[i],
-        bearing(ahead) + params.pass_bias,
-        np.concatenate([miss, miss]),
-        params,
-        params.predict_range_m,
-    )
-    return np.bincount(i, weights=h, minlength=len(phi))
+    return pair_repellers(phi, velocities, pairs, params, avoid=False)[1]
 
 
 def lane_clearance(phi: np.ndarray, d: np.ndarray, lane_half_width) -> np.ndarray:
@@ -314,6 +359,17 @@ def lane_clearance(phi: np.ndarray, d: np.ndarray, lane_half_width) -> np.ndarra
     ahead = np.einsum("pa,pa->p", d, e)
     lateral = np.abs(d[:, 0] * e[:, 1] - d[:, 1] * e[:, 0])
     return np.where((ahead > 0) & (lateral < lane_half_width), ahead, np.inf)
+
+
+def nearest_in_lane(
+    heading: np.ndarray, pairs: Pairs, radius: float, lane_half_width: float
+) -> np.ndarray:
+    """Per avatar, the smallest :func:`lane_clearance` over the pairs closer than
+    ``radius`` metres (both orders of each pair; compiled), ``inf`` if none; shape (N,)."""
+    return pair_kernels.lane_clearance_min(
+        np.ascontiguousarray(heading, dtype=float), pairs.positions, pairs.a, pairs.b,
+        float(radius), float(lane_half_width),
+    )
 
 
 def speed_factor(clearance: np.ndarray, params: NavigationParams) -> np.ndarray:

@@ -12,12 +12,11 @@ import numpy as np
 from synergy_core.crowd.navigation import (
     NavigationParams,
     Pairs,
-    avoid_avatars,
     goal_term,
     heading_vector,
-    lane_clearance,
+    nearest_in_lane,
     neighbour_pairs,
-    predict_collisions,
+    pair_repellers,
     speed_factor,
     wrap_angle,
 )
@@ -85,20 +84,18 @@ class Navigator:
         """
         p = self.params
         phi = self.nav_heading
+        avoid, predict = pair_repellers(phi, velocities, pairs, p)  # 5.9, 5.11
         return (
             p.gain_goal * self.speed * goal_term(phi, positions, self.goals)
-            + p.gain_avoid * (avoid_avatars(phi, pairs, p) + self.columns.avoid(phi, positions, p))
-            + p.gain_predict * predict_collisions(phi, velocities, pairs, p)
+            + p.gain_avoid * (avoid + self.columns.avoid(phi, positions, p))
+            + p.gain_predict * predict
         )
 
     def speed_scale(self, positions: np.ndarray, pairs: Pairs) -> np.ndarray:
         """Walking-speed factor in [0, 1] from the clearance ahead (:func:`speed_factor`)
         along the walked headings, slowed near the goal and 0 once it is reached; (N,)."""
         p = self.params
-        near = pairs.within(p.slow_distance_m)
-        clear = np.full(len(self.heading), np.inf)
-        ahead = lane_clearance(self.heading[near.i], near.d, 2 * p.body_radius_m)
-        np.minimum.at(clear, near.i, ahead)
+        clear = nearest_in_lane(self.heading, pairs, p.slow_distance_m, 2 * p.body_radius_m)
         self.speed = speed_factor(clear, p)
         to_goal = np.linalg.norm(self.goals - positions, axis=-1)
         arrive = np.clip(np.nan_to_num(to_goal, nan=np.inf) / p.slow_distance_m, 0.0, 1.0)
