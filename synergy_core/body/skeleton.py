@@ -27,6 +27,10 @@ class Skeleton:
     channels : tuple of tuple of str, length J
         BVH channel names per joint (e.g. ``("Zrotation", "Xrotation", "Yrotation")``);
         empty for end sites. Kept so that a BVH file is written back as it was read.
+    roles : dict, optional
+        The rig's resolved joint map, anatomical role -> (joint name, method), set by
+        :func:`synergy_core.body.jointmap.attach_roles`; read first by
+        :func:`synergy_core.body.anatomy.find_joint`.
     """
 
     names: tuple[str, ...]
@@ -34,6 +38,7 @@ class Skeleton:
     offsets: np.ndarray
     end_site: np.ndarray = field(default=None)  # type: ignore[assignment]
     channels: tuple[tuple[str, ...], ...] = field(default=None)  # type: ignore[assignment]
+    roles: dict | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         parents = np.asarray(self.parents, dtype=int)
@@ -57,6 +62,13 @@ class Skeleton:
         object.__setattr__(self, "offsets", offsets)
         object.__setattr__(self, "end_site", end_site)
         object.__setattr__(self, "channels", tuple(tuple(c) for c in channels))
+        if self.roles:
+            unknown = sorted({j for j, _ in self.roles.values()} - set(self.names))
+            if unknown:
+                raise ValueError(f"roles name joints the skeleton lacks: {', '.join(unknown)}")
+            object.__setattr__(
+                self, "roles", {r: (str(j), str(m)) for r, (j, m) in self.roles.items()}
+            )
 
     @property
     def n_joints(self) -> int:
@@ -85,6 +97,7 @@ class Skeleton:
             "offsets": self.offsets.tolist(),
             "end_site": self.end_site.tolist(),
             "channels": [list(c) for c in self.channels],
+            **({"roles": {r: list(v) for r, v in self.roles.items()}} if self.roles else {}),
         }
 
     @classmethod
@@ -95,4 +108,5 @@ class Skeleton:
             offsets=np.asarray(d["offsets"], float),
             end_site=np.asarray(d["end_site"], bool),
             channels=tuple(tuple(c) for c in d["channels"]),
+            roles={r: tuple(v) for r, v in d["roles"].items()} if d.get("roles") else None,
         )

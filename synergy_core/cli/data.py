@@ -1,4 +1,4 @@
-"""``synergy data``: list, fetch and inspect datasets; detect gait cycles."""
+"""``synergy data``: list, fetch and inspect datasets; map joints; detect gait cycles."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import argparse
 import json
 
 from synergy_core.atomic import atomic_path
+from synergy_core.cli.data_map import add_joint_map_option, joint_map_of, register_map
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -26,7 +27,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     c = dsub.add_parser("cycles", help="detect and label gait cycles, write a CSV table")
     c.add_argument("source", metavar="NAME_OR_PATH", help="dataset name, file or folder")
     c.add_argument("--out", required=True, metavar="FILE.csv")
+    add_joint_map_option(c)
     c.set_defaults(func=_cycles)
+
+    register_map(dsub)
 
 
 def _list(args) -> int:
@@ -92,11 +96,9 @@ def _info(args) -> int:
 
 def _cycles(args) -> int:
     from synergy_core.body.gait import CYCLE_COLUMNS, cycle_table
-    from synergy_core.body.motion import Motion
-    from synergy_core.io.datasets import load_source
+    from synergy_core.io.datasets import load_motions
 
-    clips = {n: c for n, c in load_source(args.source).items() if isinstance(c, Motion)}
-    table = cycle_table(clips)
+    table = cycle_table(load_motions(args.source, joint_map_of(args)))
     with atomic_path(args.out) as tmp:
         table[CYCLE_COLUMNS].to_csv(tmp, index=False)
     summary = table.groupby("style").agg(

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from synergy_core.cli.data_map import add_joint_map_option, joint_map_of
 from synergy_core.errors import SynergyError
 
 MAX_PCA = 30
@@ -39,7 +40,9 @@ def parse_range(text: str) -> list[int]:
 
 def register(sub) -> None:
     p = sub.add_parser("learn", help="learn synergies (anechoic vs PCA vs ICA) and save models")
-    p.add_argument("--dataset", default="deepmimic", choices=["deepmimic", "walk-take"])
+    p.add_argument("--dataset", default="deepmimic", metavar="NAME_OR_PATH",
+                   help="deepmimic, walk-take, or a file or folder of one's own motion files")
+    add_joint_map_option(p)
     p.add_argument("--sources", default="1-8", help="numbers of sources, e.g. 1-8 or 2,3,4")
     p.add_argument("--out", required=True, type=Path, help="output folder")
     p.add_argument("--T", type=int, default=100, help="samples per gait cycle")
@@ -106,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
     from synergy_core.demixing.model import SynergyModel
 
     n_range = parse_range(args.sources)
-    data = learning_data(args.dataset, args.T)
+    data = learning_data(args.dataset, args.T, joint_map_of(args))
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     print(f"{args.dataset}: {len(data.gait.styles)} styles x {len(data.gait.dof_labels)} DOFs, "

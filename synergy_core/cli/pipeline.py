@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from pathlib import Path
 
+from synergy_core.errors import SynergyError
+
 
 @dataclass
 class PipelineContext:
@@ -23,6 +25,7 @@ class PipelineContext:
     dataset: str
     quick: bool
     results: dict = field(default_factory=dict)
+    joint_map: Path | None = None
 
     def report(self, line: str = "") -> None:
         print(line, flush=True)
@@ -34,7 +37,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="the main job: data summary, synergies, synthesis, crowds and stimuli",
     )
     p.add_argument("--out", default="out", help="output folder (default: out)")
-    p.add_argument("--dataset", default="deepmimic", help="dataset name (default: deepmimic)")
+    p.add_argument("--dataset", default="deepmimic", metavar="NAME_OR_PATH",
+                   help="dataset name, or a file or folder of one's own files (deepmimic)")
+    p.add_argument("--joint-map", type=Path, metavar="FILE.toml",
+                   help="joint roles for rigs the names and geometry do not settle")
     p.add_argument("--only", nargs="*", metavar="STAGE", help="run only these stages")
     p.add_argument("--quick", action="store_true", help="shorter runs (for tests)")
     p.set_defaults(func=_run)
@@ -47,7 +53,17 @@ def stages() -> list:
 
 
 def _run(args) -> int:
-    ctx = PipelineContext(out=Path(args.out), dataset=args.dataset, quick=args.quick)
+    ctx = PipelineContext(out=Path(args.out), dataset=args.dataset, quick=args.quick,
+                          joint_map=args.joint_map)
+    if ctx.joint_map is not None:
+        from synergy_core.body.jointmap import load_joint_map
+
+        load_joint_map(ctx.joint_map)  # a bad file stops here, before any stage runs
+    known = {n: n.split("-", 1)[-1] for n, _ in stages()}
+    unknown = [s for s in args.only or [] if s not in known and s not in known.values()]
+    if args.only is not None and (unknown or not args.only):
+        raise SynergyError(f"--only {' '.join(unknown)}: no such stage; stages are "
+                           f"{', '.join(known.values())}")  # fmt: skip
     ctx.out.mkdir(parents=True, exist_ok=True)
     for name, ep in stages():
         short = name.split("-", 1)[-1]

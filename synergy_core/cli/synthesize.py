@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from synergy_core.atomic import atomic_path
+from synergy_core.cli.data_map import add_joint_map_option, joint_map_of
 from synergy_core.demixing.model_store import load_model, model_files
 from synergy_core.errors import SynergyError
 
@@ -57,7 +58,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="MODEL",
         help="PCA model for the table (default: the pca model in the MODEL folder)",
     )
-    p.add_argument("--dataset", default="deepmimic", help="dataset of the original cycles")
+    p.add_argument("--dataset", default="deepmimic", metavar="NAME_OR_PATH",
+                   help="dataset (or file or folder of one's own files) of the original cycles")
+    add_joint_map_option(p)
     p.set_defaults(func=_run)
 
 
@@ -163,7 +166,7 @@ def _reconstruction(args, model, style: str):
     from synergy_core.body import gait
     from synergy_core.demixing.datamatrix import StyleMatrix
     from synergy_core.demixing.learning import learning_data
-    from synergy_core.io.datasets import load_dataset
+    from synergy_core.io.datasets import load_motions
     from synergy_core.synthesis.reconstruction import reconstruction_table
 
     if args.pca_model:
@@ -174,9 +177,11 @@ def _reconstruction(args, model, style: str):
         pca = None
     # the gait matrix that synergy learn fits (one mean cycle per style); for a model
     # whose styles are gait labels of its own clips, their mean cycle per label
-    matrix = learning_data(args.dataset, T=model.T).gait
+    matrix = learning_data(args.dataset, T=model.T, joint_map=joint_map_of(args)).gait
     if style not in matrix.styles:
-        clips = load_dataset(args.dataset, clips=list(model.provenance.get("clips", [])))
+        wanted = set(model.provenance.get("clips", []))
+        clips = {k: m for k, m in load_motions(args.dataset, joint_map_of(args)).items()
+                 if k in wanted}
         matrix = StyleMatrix.from_cycle_set(gait.cycle_set(clips, T=model.T), by="style")
     if style not in matrix.styles:
         raise SynergyError(

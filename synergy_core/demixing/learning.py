@@ -5,6 +5,9 @@ cycle (the clips hold one cycle each, so there is no heldout_cycle split); the o
 clips humanoid3d_punch and humanoid3d_kick for the non-periodic source.
 walk-take: the labelled cycles of test.bvh averaged per style, every fourth cycle of
 each style held out for the heldout_cycle split.
+A file or folder of one's own files (any rig and format that
+:func:`synergy_core.io.datasets.load_motions` reads): as walk-take, over the gait
+cycles of all its clips (one rig).
 """
 
 from __future__ import annotations
@@ -13,7 +16,6 @@ from dataclasses import dataclass
 
 from synergy_core.body.skeleton import Skeleton
 from synergy_core.demixing.datamatrix import StyleMatrix, holdout_mask
-from synergy_core.demixing.validation import DemixingInputError
 
 DEEPMIMIC_GAIT = (
     "walker/0walk_forward",
@@ -52,15 +54,33 @@ class LearningData:
     provenance: dict
 
 
-def learning_data(dataset: str, T: int = 100) -> LearningData:
-    """Load ``dataset`` ("deepmimic" or "walk-take") and build its matrices."""
+def learning_data(dataset: str, T: int = 100, joint_map: dict | None = None) -> LearningData:
+    """Load ``dataset`` and build its matrices.
+
+    Parameters
+    ----------
+    dataset : str
+        ``"deepmimic"``, ``"walk-take"``, or a file or folder of one's own motion files.
+    T : int
+        Samples per gait cycle.
+    joint_map : dict, optional
+        Role -> joint name overrides (:func:`synergy_core.body.jointmap.load_joint_map`).
+    """
     from synergy_core.body import gait
-    from synergy_core.io.datasets import load_dataset
+    from synergy_core.body.jointmap import attach_all
+    from synergy_core.io.datasets import load_dataset, load_motions
 
     if dataset not in DATASETS:
-        raise DemixingInputError(f"unknown dataset {dataset!r}; use one of {DATASETS}")
-    if dataset == "deepmimic":
+        motions = load_motions(dataset, joint_map)
+        cycles = gait.cycle_set(motions, T=T)
+        mask = holdout_mask(cycles)
+        matrix = StyleMatrix.from_cycle_set(cycles, by="style", mask=~mask)
+        held = StyleMatrix.each_cycle(cycles, mask) if mask.any() else None
+        one_shot = None
+        clips = list(dict.fromkeys(cycles.table["clip"]))
+    elif dataset == "deepmimic":
         motions = load_dataset(dataset, clips=list(DEEPMIMIC_GAIT + DEEPMIMIC_ONE_SHOT))
+        motions = attach_all(motions, joint_map) if joint_map else motions
         cycles = gait.cycle_set({c: motions[c] for c in DEEPMIMIC_GAIT}, T=T)
         matrix = StyleMatrix.from_cycle_set(cycles, by="clip")
         labels = cycles.dof_labels
@@ -71,6 +91,7 @@ def learning_data(dataset: str, T: int = 100) -> LearningData:
         clips = list(DEEPMIMIC_GAIT) + list(DEEPMIMIC_ONE_SHOT)
     else:
         motions = load_dataset(dataset, clips=[WALK_TAKE])
+        motions = attach_all(motions, joint_map) if joint_map else motions
         cycles = gait.cycle_set({WALK_TAKE: motions[WALK_TAKE]}, T=T)
         mask = holdout_mask(cycles)
         matrix = StyleMatrix.from_cycle_set(cycles, by="style", mask=~mask)

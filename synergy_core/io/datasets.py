@@ -231,8 +231,8 @@ def load_dataset(name: str = DEFAULT_DATASET, clips: list[str] | None = None) ->
     out = {}
     for member, path in paths.items():
         clip = clip_name(member)
-        if clips is not None and clip not in clips:
-            continue
+        if (clips is not None and clip not in clips) or member.lower().endswith(".asf"):
+            continue  # an ASF file is the skeleton of the AMC motions beside it
         motion = read_motion(path, format=s.format, name=clip)
         motion.provenance.update(dataset=name, licence=s.licence, package=s.requirement)
         out[clip] = motion
@@ -269,10 +269,67 @@ def load_source(source: str | Path) -> dict:
                 f"{path}: folder holds no motion files "
                 f"({', '.join(sorted(MOTION_SUFFIXES | MARKER_SUFFIXES))})"
             )
-        return {str(p.relative_to(path).with_suffix("")): read_any(p) for p in files}
+        return {name: read_any(p) for name, p in clip_names(path, files).items()}
     if path.is_file():
         return {path.stem: read_any(path)}
     raise DataFormatError(
         f"{source}: neither a dataset name ({', '.join(sorted(registry()))}) nor an existing "
         "file or folder"
     )
+
+
+def clip_names(folder: Path, files: list[Path]) -> dict[str, Path]:
+    """Clip name of each file of a folder: its relative path without the suffix, or with
+    it where two files differ only in the suffix (``take01.bvh`` and ``take01.c3d``
+    become clips ``take01.bvh`` and ``take01.c3d``; neither is dropped)."""
+    stems: dict[str, list[Path]] = {}
+    for p in files:
+        stems.setdefault(str(p.relative_to(folder).with_suffix("")), []).append(p)
+    names = {}
+    for stem, group in stems.items():
+        for p in group:
+            names[stem if len(group) == 1 else str(p.relative_to(folder))] = p
+    return names
+
+
+def load_motions(source: str | Path, joint_map: dict | None = None) -> dict:
+    """Motions of a dataset name, a file or a folder, each with its joint map attached.
+
+    C3D files with the Plug-in Gait marker set become joint-centre motions
+    (:func:`synergy_core.io.plugingait.markers_to_motion`); other marker files are left
+    out. Every motion's skeleton gets its resolved joint map
+    (:func:`synergy_core.body.jointmap.attach_roles`: names, then geometry, then
+    ``joint_map``).
+
+    Parameters
+    ----------
+    source : str or path
+    joint_map : dict, optional
+        Role -> joint name overrides.
+
+    Returns
+    -------
+    dict
+        Clip name -> Motion.
+
+    Raises
+    ------
+    DataFormatError
+        When the source holds no motion.
+    """
+    from synergy_core.body.jointmap import attach_all
+    from synergy_core.body.markers import Markers
+    from synergy_core.io.plugingait import is_plug_in_gait, markers_to_motion
+
+    out = {}
+    for name, clip in load_source(source).items():
+        if isinstance(clip, Markers):
+            if not is_plug_in_gait(clip.labels):
+                continue
+            clip = markers_to_motion(clip)
+        out[name] = clip
+    if not out:
+        raise DataFormatError(
+            f"{source}: no motion (marker files need the Plug-in Gait marker set)"
+        )
+    return attach_all(out, joint_map)

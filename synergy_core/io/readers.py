@@ -6,7 +6,12 @@ from pathlib import Path
 
 from synergy_core.errors import DataFormatError
 
-MOTION_SUFFIXES = {".bvh": "bvh", ".txt": "deepmimic", ".json": "deepmimic"}
+MOTION_SUFFIXES = {
+    ".bvh": "bvh",
+    ".txt": "deepmimic",
+    ".json": "deepmimic",
+    ".amc": "asf/amc",
+}
 MARKER_SUFFIXES = {".c3d": "c3d"}
 
 
@@ -16,8 +21,9 @@ def read_motion(path: str | Path, format: str | None = None, name: str | None = 
     Parameters
     ----------
     path : path-like
-    format : {"bvh", "deepmimic"}, optional
-        Guessed from the suffix when omitted.
+    format : {"bvh", "deepmimic", "asf/amc"}, optional
+        Guessed from the suffix when omitted. An AMC motion takes its skeleton from the
+        ASF file beside it (:func:`synergy_core.io.asfamc.find_asf`).
     name : str, optional
         Clip name (default: file stem).
     """
@@ -32,6 +38,10 @@ def read_motion(path: str | Path, format: str | None = None, name: str | None = 
         from synergy_core.io.deepmimic import read_deepmimic
 
         return read_deepmimic(path, name=name)
+    if fmt == "asf/amc":
+        from synergy_core.io.asfamc import find_asf, read_asf_amc
+
+        return read_asf_amc(find_asf(path), path, name=name)
     raise DataFormatError(
         f"{path}: unknown motion format (suffix {path.suffix!r}); "
         f"supported: {', '.join(sorted(MOTION_SUFFIXES | MARKER_SUFFIXES))}"

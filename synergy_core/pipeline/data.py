@@ -54,12 +54,15 @@ def plot_cycles(cs: CycleSet, path) -> None:
 
 def stage(ctx) -> None:
     """Summarise the dataset and its gait cycles; write cycles.csv and cycles.png."""
-    from synergy_core.io.datasets import load_dataset, spec
+    from synergy_core.body.jointmap import load_joint_map
+    from synergy_core.io.datasets import load_motions, registry
 
-    clips = load_dataset(ctx.dataset)
+    overrides = load_joint_map(ctx.joint_map) if ctx.joint_map else None
+    clips = load_motions(ctx.dataset, overrides)
     total = sum(m.duration for m in clips.values())
     ctx.report(f"dataset {ctx.dataset}: {len(clips)} clips, {total:.1f} s of motion")
-    ctx.report(f"licence: {spec(ctx.dataset).licence}")
+    if ctx.dataset in registry():
+        ctx.report(f"licence: {registry()[ctx.dataset].licence}")
     cs = cycle_set(clips)
     summary = cs.table.groupby("style").agg(
         cycles=("clip", "size"),

@@ -39,6 +39,7 @@ def stage(ctx) -> None:
     seconds = "6" if ctx.quick else "20"
     argv = ["synthesize", str(model_dir), "--sequence", "morph", "--seconds", seconds]
     argv += ["--out", str(bvh), "--reconstruction", str(table), "--dataset", ctx.dataset]
+    argv += ["--joint-map", str(ctx.joint_map)] if ctx.joint_map else []
     if main(argv) != 0:
         raise RuntimeError(f"synergy {' '.join(argv)} failed")
     ctx.results["synthesis"] = {"bvh": bvh, "csv": bvh.with_suffix(".csv"), "table": table}

@@ -1,0 +1,78 @@
+"""``synergy data map``: which joint plays which anatomical role, and how it was decided.
+
+    synergy data map FILE [--json] [--joint-map FILE.toml]
+
+prints, for every rig in FILE (a motion file, a folder or a dataset name), each role
+(:data:`synergy_core.body.anatomy.ROLES`) -> joint name and ``method``: ``name`` (the
+name rules), ``geometry`` (the skeleton's geometry) or ``override`` (the joint-map
+file). ``--json`` prints one object ``{"source", "clips", "roles": {role: {"joint",
+"method"}}, "missing", "rigs": [...]}`` (top-level keys: the first rig).
+Also home of the ``--joint-map`` option every command shares.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def add_joint_map_option(parser: argparse.ArgumentParser) -> None:
+    """Add ``--joint-map FILE.toml`` (role = "joint name" under ``[roles]``)."""
+    parser.add_argument(
+        "--joint-map",
+        type=Path,
+        metavar="FILE.toml",
+        help='joint roles to fix, a TOML table [roles] of role = "joint name"',
+    )
+
+
+def joint_map_of(args: argparse.Namespace) -> dict[str, str] | None:
+    """The overrides of ``--joint-map``, read and validated (None without the option)."""
+    from synergy_core.body.jointmap import load_joint_map
+
+    path = getattr(args, "joint_map", None)
+    return None if path is None else load_joint_map(path)
+
+
+def register_map(dsub) -> None:
+    """Add ``synergy data map`` to the ``data`` subcommands."""
+    m = dsub.add_parser("map", help="which joint plays which anatomical role (names/geometry)")
+    m.add_argument("source", metavar="FILE", help="motion file, folder or dataset name")
+    m.add_argument("--json", action="store_true", help="print one JSON object")
+    add_joint_map_option(m)
+    m.set_defaults(func=_map)
+
+
+def rig_maps(clips: dict) -> list[dict]:
+    """One entry per distinct rig: clips, roles {role: {joint, method}}, missing roles."""
+    from synergy_core.body.anatomy import ROLES
+
+    rigs: dict[tuple, dict] = {}
+    for name, motion in clips.items():
+        sk = motion.skeleton
+        key = (sk.names, tuple(sorted((sk.roles or {}).items())))
+        if key not in rigs:
+            roles = {r: {"joint": j, "method": m} for r, (j, m) in (sk.roles or {}).items()}
+            rigs[key] = {"clips": [], "joints": sk.n_joints, "roles": roles,
+                         "missing": [r for r in ROLES if r not in roles]}
+        rigs[key]["clips"].append(name)
+    return list(rigs.values())
+
+
+def _map(args) -> int:
+    from synergy_core.io.datasets import load_motions
+
+    rigs = rig_maps(load_motions(args.source, joint_map_of(args)))
+    if args.json:
+        print(json.dumps({"source": str(args.source), **rigs[0], "rigs": rigs}))
+        return 0
+    for rig in rigs:
+        clips = ", ".join(rig["clips"][:5]) + (" ..." if len(rig["clips"]) > 5 else "")
+        print(f"{args.source}: rig of {rig['joints']} joints ({len(rig['clips'])} clips: {clips})")
+        print(f"  {'role':16s} {'joint':32s} method")
+        for role, v in rig["roles"].items():
+            print(f"  {role:16s} {v['joint']:32s} {v['method']}")
+        if rig["missing"]:
+            print(f"  not found: {', '.join(rig['missing'])}")
+    return 0
