@@ -14,6 +14,7 @@ import argparse
 from pathlib import Path
 
 from stimuli.pointlight import CONDITIONS
+from synergy_core.cli.data_map import add_joint_map_option, joint_map_of
 from synergy_core.errors import SynergyError
 
 
@@ -55,6 +56,7 @@ def register(sub) -> None:
     r.add_argument("--antialias", choices=("msaa", "none"), default="msaa")
     r.add_argument("--supersample", type=int, default=1)
     r.add_argument("--seed", type=int, default=0, help="seed of the scrambled conditions")
+    add_joint_map_option(r)
     r.set_defaults(func=_render)
 
     b = s.add_parser("batch", help="render every cell of a design TOML, with manifest.csv")
@@ -69,6 +71,7 @@ def register(sub) -> None:
     m.add_argument("input", help="run.npz, a motion file, or dataset:clip")
     m.add_argument("--out", required=True, help="FILE.c3d or FILE.csv")
     m.add_argument("--avatar", type=int, default=0, help="which avatar of a crowd run")
+    add_joint_map_option(m)
     m.set_defaults(func=_markers)
 
 
@@ -78,7 +81,7 @@ def _render(args) -> int:
     from stimuli.render import Look, render_frames
     from stimuli.video import write_video
 
-    figures = load_figures(args.input)
+    figures = load_figures(args.input, joint_map_of(args))
     if args.fps is not None:
         figures = figures.resampled(args.fps)
     if args.duration is not None:
@@ -130,7 +133,7 @@ def _markers(args) -> int:
     from synergy_core.io.c3d import write_c3d, write_marker_csv
     from synergy_core.body.markers import Markers, point_light_set
 
-    figures = load_figures(args.input)
+    figures = load_figures(args.input, joint_map_of(args))
     if not 0 <= args.avatar < figures.n_avatars:
         raise UsageError(f"--avatar {args.avatar}: the input has {figures.n_avatars} avatar(s)")
     marker_set = point_light_set(figures.skeleton())

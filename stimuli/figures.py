@@ -34,12 +34,15 @@ class Figures:
         Joint names (used for capsule radii and point-light marker rules).
     fps : float
         Frame rate, Hz.
+    roles : dict, optional
+        The rig's joint map (``Skeleton.roles``), kept for :meth:`skeleton`.
     """
 
     positions: np.ndarray
     parents: np.ndarray
     names: tuple[str, ...]
     fps: float
+    roles: dict | None = None
 
     def __post_init__(self) -> None:
         pos = np.asarray(self.positions, float)
@@ -81,7 +84,7 @@ class Figures:
         offsets = np.zeros_like(p0)
         offsets[1:] = p0[1:] - p0[self.parents[1:]]
         offsets[0] = p0[0]
-        return Skeleton(self.names, self.parents, offsets)
+        return Skeleton(self.names, self.parents, offsets, roles=self.roles)
 
     @classmethod
     def from_motions(cls, motions: list[Motion], spacing_m: float = 0.0) -> Figures:
@@ -99,7 +102,7 @@ class Figures:
         pos = np.stack([m.positions()[:F] for m in motions], axis=1)
         shift = (np.arange(len(motions)) - (len(motions) - 1) / 2.0) * spacing_m
         pos[..., 0] += shift[None, :, None]
-        return cls(pos, rig.parents, rig.names, motions[0].fps)
+        return cls(pos, rig.parents, rig.names, motions[0].fps, roles=rig.roles)
 
     @classmethod
     def from_run(cls, path: str | Path) -> Figures:
@@ -138,7 +141,7 @@ class Figures:
         frac = (x - i0)[:, None, None, None]
         i1 = np.minimum(i0 + 1, self.n_frames - 1)
         pos = (1.0 - frac) * self.positions[i0] + frac * self.positions[i1]
-        return Figures(pos, self.parents, self.names, fps)
+        return Figures(pos, self.parents, self.names, fps, roles=self.roles)
 
     def period_frames(self) -> int:
         """Frames per cycle of a cyclic clip: F, or F - 1 when the last frame repeats the
@@ -159,7 +162,8 @@ class Figures:
         """
         F = self.n_frames
         if n_frames <= F:
-            return Figures(self.positions[:n_frames], self.parents, self.names, self.fps)
+            return Figures(self.positions[:n_frames], self.parents, self.names, self.fps,
+                           roles=self.roles)
         if F < 3:
             raise DataFormatError(f"a clip of {F} frames cannot be looped")
         from synergy_core.body.anatomy import require_joints
@@ -185,10 +189,10 @@ class Figures:
         cycle, k = np.divmod(np.arange(n_frames), period)
         local = self.positions[k] - root0[None, :, None, :]  # (T, N, J, 3)
         pos = np.einsum("tnij,tnkj->tnki", R[cycle], local) + origin[cycle][:, :, None, :]
-        return Figures(pos, self.parents, self.names, self.fps)
+        return Figures(pos, self.parents, self.names, self.fps, roles=self.roles)
 
 
-def load_figures(spec: str | Path) -> Figures:
+def load_figures(spec: str | Path, joint_map: dict | None = None) -> Figures:
     """Figures from a run file, a motion file or ``dataset:clip``.
 
     Parameters
@@ -196,15 +200,20 @@ def load_figures(spec: str | Path) -> Figures:
     spec : str or path
         ``run.npz`` (crowd run), ``*.bvh`` / DeepMimic ``*.txt`` (one motion), or
         ``dataset:clip`` (e.g. ``deepmimic:humanoid3d_walk``).
+        A motion file may also be ``*.amc`` (beside its ``*.asf``) or a Plug-in Gait
+        ``*.c3d``.
+    joint_map : dict, optional
+        Role -> joint name overrides of the motion's joint map
+        (:func:`synergy_core.body.jointmap.load_joint_map`).
     """
     text = str(spec)
     path = Path(text)
     if path.suffix.lower() == ".npz":
         return Figures.from_run(path)
-    if path.exists():
-        from synergy_core.io.readers import read_motion
+    if path.is_file():
+        from synergy_core.io.datasets import load_motions
 
-        return Figures.from_motions([read_motion(path)])
+        return Figures.from_motions(list(load_motions(path, joint_map).values()))
     if ":" in text:
         from synergy_core.io.datasets import load_dataset
 
@@ -214,7 +223,9 @@ def load_figures(spec: str | Path) -> Figures:
             raise DataFormatError(
                 f"{text}: dataset {dataset!r} has no clip {clip!r}; clips: {', '.join(clips)}"
             )
-        return Figures.from_motions([clips[clip]])
+        from synergy_core.body.jointmap import attach_roles
+
+        return Figures.from_motions([attach_roles(clips[clip], joint_map)])
     raise DataFormatError(
         f"{text}: neither a file nor dataset:clip (e.g. deepmimic:humanoid3d_walk)"
     )
