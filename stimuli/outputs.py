@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from synergy_core.errors import SynergyError, require
+from synergy_core.errors import OutputError, require
 
 #: Accepted output frame rates, Hz (ffmpeg's MP4 muxer mislabels rates far outside).
 FPS_RANGE = (1.0, 480.0)
@@ -49,10 +49,6 @@ _OS_CAUSES = tuple(
     os.strerror(e) for e in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EFBIG, errno.EACCES,
                              errno.EIO)
 )  # fmt: skip
-
-
-class OutputError(SynergyError, OSError):
-    """An output could not be written, or was written wrong; the message names the path."""
 
 
 def os_error(err: OSError, path: str | Path) -> OutputError:

@@ -21,6 +21,10 @@ class ConfigError(SynergyError, ValueError):
     """A TOML configuration is invalid. The message names the file and the key."""
 
 
+class OutputError(SynergyError, OSError):
+    """An output could not be written, or was written wrong; the message names the path."""
+
+
 class MissingExtraError(SynergyError, ImportError):
     """An optional dependency (an extra) is not installed."""
 

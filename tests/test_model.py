@@ -9,7 +9,7 @@ import pytest
 
 from synergy_core import SynergyModel
 from synergy_core.body.skeleton import Skeleton
-from synergy_core.demixing.model import ModelError
+from synergy_core.demixing.model import ModelError, _content_sha256
 from synergy_core.demixing.shifts import circular_shift
 from synergy_core.errors import ModelFileError, SynergyError
 
@@ -47,7 +47,7 @@ def test_save_load_round_trip(tmp_path):
         assert loaded.styles == model.styles and loaded.dof_labels == model.dof_labels
         assert loaded.skeleton.names == model.skeleton.names and loaded.T == T
         assert loaded.provenance == model.provenance and loaded.method == "anechoic"
-    assert json.loads(meta.read_text())["format_version"] == 1
+    assert json.loads(meta.read_text())["format_version"] == 2
     assert not list((tmp_path / "m").glob(".*"))  # no temporary files left
 
 
@@ -108,6 +108,7 @@ def test_npz_without_the_arrays_is_corrupt(tmp_path):
     np.savez(npz, sources=np.zeros((n, T)))
     header = json.loads(meta.read_text())
     header["arrays_sha256"] = hashlib.sha256(npz.read_bytes()).hexdigest()
+    header["content_sha256"] = _content_sha256(header)  # a consistent, but foreign, pair
     meta.write_text(json.dumps(header))
     with pytest.raises(ModelFileError, match="corrupt model file"):
         SynergyModel.load(meta)

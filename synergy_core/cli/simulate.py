@@ -5,6 +5,11 @@ from __future__ import annotations
 import argparse
 import json
 import warnings
+from pathlib import Path
+
+from synergy_core.cli.progress import Progress
+from synergy_core.config import option
+from synergy_core.crowd.scenario import MAX_DURATION_S
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -15,7 +20,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("scenario", nargs="?", metavar="SCENARIO", help="shipped name or TOML file")
     p.add_argument("-o", "--out", metavar="RUN.npz", help="output file (metrics go to RUN.json)")
     p.add_argument("--list", action="store_true", help="list the shipped scenarios and exit")
-    p.add_argument("--duration", type=float, metavar="S", help="override the scenario duration")
+    p.add_argument("--duration", type=option(0.0, MAX_DURATION_S, lo_open=True), metavar="S",
+                   help="override the scenario duration")  # fmt: skip
     p.set_defaults(func=_simulate)
 
 
@@ -30,10 +36,11 @@ def _simulate(args) -> int:
         return 0
     if args.scenario is None or args.out is None:
         raise ConfigError("synergy simulate needs SCENARIO and -o RUN.npz (or --list)")
-    if args.duration is not None and not args.duration > 0:
-        raise ConfigError(f"--duration must be a positive number of seconds, got {args.duration}")
+    if Path(args.out).suffix != ".npz":
+        raise ConfigError(f"-o {args.out}: the run is written as RUN.npz and its metrics beside "
+                          "it as RUN.json; give a name ending in .npz")  # fmt: skip
     scenario = sc.load(args.scenario)
-    crowd, record, result = sc.run(scenario, args.duration)
+    crowd, record, result = sc.run(scenario, args.duration, Progress("simulation steps"))
     if result["contraction"] is not None:
         with warnings.catch_warnings():
             warnings.simplefilter("always", ContractionWarning)

@@ -411,8 +411,10 @@ class Crowd:
             )
         return out
 
-    def run(self, duration_s: float, record_every: int = 1) -> CrowdRecord:
+    def run(self, duration_s: float, record_every: int = 1, progress=None) -> CrowdRecord:
         """Simulate ``duration_s`` seconds, recording every ``record_every``-th step.
+
+        ``progress(step, n_steps)``, if given, is called every 64 steps.
 
         Returns
         -------
@@ -426,6 +428,8 @@ class Crowd:
             if s % record_every == 0:
                 frames.append(self.frame())
                 times.append(self.t)
+            if progress is not None and s % 64 == 0:
+                progress(s, n_steps)
         rec = {key: np.stack([f[key] for f in frames]) for key in frames[0]}
         return CrowdRecord(
             times=np.asarray(times),

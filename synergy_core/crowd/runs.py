@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from synergy_core.atomic import atomic_path
+from synergy_core.config import fits_in_memory
 from synergy_core.crowd.build import build
 from synergy_core.crowd.crowd import Crowd
 from synergy_core.crowd.events import CrowdRecord
@@ -16,11 +17,26 @@ from synergy_core.crowd.metrics import metrics
 from synergy_core.crowd.scenario import Scenario
 
 
-def run(scenario: Scenario, duration_s: float | None = None) -> tuple[Crowd, CrowdRecord, dict]:
-    """Simulate a scenario (optionally shortened) and measure it."""
+def run(
+    scenario: Scenario, duration_s: float | None = None, progress=None
+) -> tuple[Crowd, CrowdRecord, dict]:
+    """Simulate a scenario (optionally shortened) and measure it.
+
+    The recording's memory is estimated first and a run that would not fit is refused
+    (:func:`synergy_core.config.fits_in_memory`); ``progress(step, n_steps)`` is passed to
+    :meth:`Crowd.run`.
+    """
     crowd = build(scenario)
     every = max(1, int(round(scenario.fps / scenario.record_fps)))
-    record = crowd.run(scenario.duration_s if duration_s is None else duration_s, every)
+    duration = scenario.duration_s if duration_s is None else duration_s
+    frames = int(round(duration * scenario.fps)) // every + 1
+    per_avatar = 8 * (7 + len(crowd.styles))  # roots, heading, phase, states, weights
+    if crowd.skeleton is not None:
+        per_avatar += 8 * (3 * len(crowd.skeleton.names) + len(crowd.dof_labels))
+    # frames are stacked at the end of the run: the list and the arrays coexist
+    what = f"{scenario.source}: recording {crowd.n} avatars for {frames} frames"
+    fits_in_memory(2 * frames * crowd.n * per_avatar, what)
+    record = crowd.run(duration, every, progress)
     return crowd, record, metrics(scenario, crowd)
 
 

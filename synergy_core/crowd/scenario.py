@@ -74,6 +74,26 @@ def _positive(x) -> bool:
     return math.isfinite(x) and x > 0
 
 
+def _record_fps(top: Table, fps: float) -> float:
+    """``record_fps``: exact, so it must divide ``fps`` into a whole number of steps."""
+    rate = top.get("record_fps", float, fps, _positive, "must be positive")
+    steps = fps / rate
+    if rate > fps or abs(steps - round(steps)) > 1e-9 * steps:
+        whole = ", ".join(f"{fps / k:g}" for k in range(1, 7))
+        raise top.err("record_fps", f"{rate:g} is not fps = {fps:g} divided by a whole number "
+                      f"(fps / record_fps = {steps:.6g}); use one of {whole}, ...")  # fmt: skip
+    return rate
+
+
+def _duration(x) -> bool:
+    return _positive(x) and x <= MAX_DURATION_S
+
+
+#: Largest simulation rate, Hz, and scenario duration, seconds (one day).
+MAX_FPS = 1000.0
+MAX_DURATION_S = 86400.0
+
+
 @dataclass
 class Group:
     """One group of avatars of a scenario (see the module text)."""
@@ -322,7 +342,8 @@ def load(path_or_name: str | Path) -> Scenario:
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path}: not valid TOML: {err}") from None
     top = Table(data, str(path))
-    fps = top.get("fps", float, 60.0, _positive, "must be a positive rate in Hz")
+    fps = top.get("fps", float, 60.0, lambda v: _positive(v) and v <= MAX_FPS,
+                  f"must be a rate in Hz above 0 and up to {MAX_FPS:g}")  # fmt: skip
     groups = [_group(t, i) for i, t in enumerate(top.tables("group"))]
     if not groups:
         raise top.err("group", "needs at least one [[group]] table")
@@ -417,9 +438,10 @@ def load(path_or_name: str | Path) -> Scenario:
         name=top.get("name", str),
         description=top.get("description", str),
         source=str(path),
-        duration_s=top.get("duration_s", float, check=_positive, problem="must be positive"),
+        duration_s=top.get("duration_s", float, check=_duration,
+                           problem=f"must be seconds above 0 and up to {MAX_DURATION_S:g}"),
         fps=fps,
-        record_fps=top.get("record_fps", float, fps, _positive, "must be positive"),
+        record_fps=_record_fps(top, fps),
         seed=top.get("seed", int, 0),
         body=top.get("body", str, "walk-take:test"),
         oscillator=osc.get(

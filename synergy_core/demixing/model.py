@@ -24,7 +24,9 @@ from synergy_core.demixing.shifts import mix
 from synergy_core.errors import ModelFileError, SynergyError
 
 FORMAT = "synergy-lab model"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: the header's motion content is covered by "content_sha256"
+#: Header keys that change the synthesised motion, covered by ``content_sha256``.
+_CONTENT_KEYS = ("arrays", "arrays_sha256", "method", "T", "styles", "dof_labels", "skeleton")
 METHODS = ("anechoic", "pca", "ica")
 _ARRAYS = ("sources", "periodic", "means", "weights", "delays", "period_s")
 
@@ -208,6 +210,7 @@ class SynergyModel:
             "skeleton": self.skeleton.to_dict(),
             "provenance": self.provenance,
         }
+        header["content_sha256"] = _content_sha256(header)
         with atomic_path(meta) as tmp:
             tmp.write_text(json.dumps(header, indent=1))
         return npz, meta
@@ -238,6 +241,12 @@ class SynergyModel:
                 f"{meta}: model format_version {version!r}; this synergy-lab reads "
                 f"version {FORMAT_VERSION}. Re-run 'synergy learn' to rebuild the model."
             )
+        if _content_sha256(header) != header.get("content_sha256"):
+            raise ModelFileError(
+                f"{meta}: the header was edited or is damaged: its styles, DOF names, skeleton "
+                "offsets, method or sampling do not match its content_sha256. Re-run "
+                "'synergy learn' (or restore the file)"
+            )
         data = npz.read_bytes()
         if hashlib.sha256(data).hexdigest() != header.get("arrays_sha256"):
             raise ModelFileError(
@@ -259,3 +268,9 @@ class SynergyModel:
         except (KeyError, ValueError, zipfile.BadZipFile, TypeError) as err:
             problem = f"{type(err).__name__}: {err}"
             raise ModelFileError(f"{npz}: corrupt model file ({problem})") from None
+
+
+def _content_sha256(header: dict) -> str:
+    """SHA-256 of the canonical JSON of every header value that changes the motion."""
+    content = {k: header.get(k) for k in _CONTENT_KEYS}
+    return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()

@@ -48,6 +48,7 @@ from synergy_core.body.motion import Motion
 from synergy_core.body.rotations import euler_to_matrix
 from synergy_core.body.skeleton import Skeleton
 from synergy_core.errors import DataFormatError
+from synergy_core.io.plausible import check_angles, check_positions
 
 CHANNEL_NAMES = tuple(f"{a}{kind}" for kind in ("position", "rotation") for a in "XYZ")
 _CANONICAL = {c.lower(): c for c in CHANNEL_NAMES}
@@ -58,6 +59,8 @@ DEFAULT_ROOT_CHANNELS = ("Xposition", "Yposition", "Zposition") + DEFAULT_JOINT_
 _MAX_HEADER_NUMBER = 1e9
 # a 6-decimal frame time (0.033333) gives 30.0003 fps; snap to the integer rate
 _FPS_SNAP = 1e-4
+#: Accepted frame times, seconds (10 kHz to 0.1 Hz).
+FRAME_TIME_RANGE = (1e-4, 10.0)
 
 
 @dataclass
@@ -73,7 +76,7 @@ class _Joint:
 # -- reading ---------------------------------------------------------------------------
 
 
-def read_bvh(path: str | Path, units: str = "auto") -> Motion:
+def read_bvh(path: str | Path, units: str = "auto", repair: bool = False) -> Motion:
     """Read a BVH file.
 
     Parameters
@@ -81,6 +84,9 @@ def read_bvh(path: str | Path, units: str = "auto") -> Motion:
     path : path-like
     units : {"auto", "m", "cm", "mm"}
         Length unit of the file; ``"auto"`` detects it from the rest skeleton.
+    repair : bool
+        Interpolate physically impossible root frames and warn, instead of refusing
+        the file (:func:`synergy_core.io.plausible.check_positions`).
 
     Returns
     -------
@@ -94,8 +100,9 @@ def read_bvh(path: str | Path, units: str = "auto") -> Motion:
     Raises
     ------
     DataFormatError
-        For an unreadable, empty, truncated or malformed file; the message names the
-        file and the line or frame.
+        For an unreadable, empty, truncated or malformed file, or physically impossible
+        data (a non-finite or absurd channel, a root jumping kilometres); the message
+        names the file and the line or frame.
     """
     path = Path(path)
     if units != "auto" and units not in UNIT_SCALES:
@@ -118,7 +125,7 @@ def read_bvh(path: str | Path, units: str = "auto") -> Motion:
     )
     n_channels = sum(len(j.channels) for j in joints)
     values = _parse_frames(path, body, frames, n_channels, data_line)
-    return _build_motion(path, joints, values, frame_time, units)
+    return _build_motion(path, joints, values, frame_time, units, repair)
 
 
 def _decode(path: Path, header: bytes) -> str:
@@ -266,6 +273,11 @@ def _parse_motion_header(path: Path, rest: bytes, motion_line: int):
         frame_time = float("nan")
     if not 0 < frame_time < np.inf:
         raise DataFormatError(f"{path}, line {time_line}: bad frame time {time_tok!r}")
+    if not FRAME_TIME_RANGE[0] <= frame_time <= FRAME_TIME_RANGE[1]:
+        raise DataFormatError(
+            f"{path}, line {time_line}: frame time {time_tok} s is outside "
+            f"{FRAME_TIME_RANGE[0]:g} to {FRAME_TIME_RANGE[1]:g} s (10 kHz to 0.1 Hz)"
+        )
     body = lines[3] if len(lines) > 3 else b""
     return int(frames_tok), frame_time, motion_line + 3, body
 
@@ -365,7 +377,8 @@ def detect_units(offsets: np.ndarray, parents: np.ndarray) -> str:
     return "cm" if length < 1000 else "mm"
 
 
-def _build_motion(path: Path, joints: list[_Joint], values: np.ndarray, frame_time: float, units):
+def _build_motion(path: Path, joints: list[_Joint], values: np.ndarray, frame_time: float, units,
+                  repair: bool = False):  # fmt: skip
     parents = np.array([j.parent for j in joints])
     offsets = np.array([j.offset for j in joints], dtype=float)
     if units == "auto":
@@ -392,10 +405,14 @@ def _build_motion(path: Path, joints: list[_Joint], values: np.ndarray, frame_ti
             js, cols = by_order.setdefault(order, ([], []))
             js.append(j)
             cols.append(rot_cols)
+    if by_order:
+        rot = np.concatenate([np.ravel(c) for _, c in by_order.values()]).astype(int)
+        check_angles(str(path), values[:, rot], 1.0 / frame_time)
     # one vectorised Euler conversion per rotation order, over all frames and joints
     for order, (js, cols) in by_order.items():
         rotations[:, js] = euler_to_matrix(np.deg2rad(values[:, np.array(cols)]), order)
-    root_positions = translations[:, 0] - offsets[0]
+    root_positions = check_positions(str(path), translations[:, 0] - offsets[0],
+                                     1.0 / frame_time, "the root", repair=repair)  # fmt: skip
     translations[:, 0] = offsets[0]
     local = translations if moved[1:].any() else None
     skeleton = Skeleton(

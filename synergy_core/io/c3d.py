@@ -25,7 +25,8 @@ import pandas as pd
 
 from synergy_core.atomic import atomic_path
 from synergy_core.body.markers import MarkerError, Markers
-from synergy_core.errors import DataFormatError, require
+from synergy_core.errors import DataFormatError, OutputError, require
+from synergy_core.io.plausible import check_positions
 
 UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 # (x, y, z) z-up -> (x, z, -y) y-up, and back
@@ -81,7 +82,7 @@ def _check_not_truncated(path: Path) -> None:
         )
 
 
-def read_c3d(path: str | Path, up: str = "auto") -> Markers:
+def read_c3d(path: str | Path, up: str = "auto", repair: bool = False) -> Markers:
     """Read the 3-D points of a C3D file.
 
     Parameters
@@ -90,6 +91,10 @@ def read_c3d(path: str | Path, up: str = "auto") -> Markers:
     up : {"auto", "y", "z"}
         The file's vertical axis; ``"auto"`` reads ``POINT:Y_SCREEN`` (``+Y`` means
         y up) and assumes z up (the Vicon convention) otherwise.
+    repair : bool
+        Interpolate physically impossible frames (a marker kilometres away or jumping
+        faster than 1000 m/s) and warn, instead of refusing the file
+        (:func:`synergy_core.io.plausible.check_positions`).
 
     Returns
     -------
@@ -132,8 +137,10 @@ def read_c3d(path: str | Path, up: str = "auto") -> Markers:
         )
     rate_raw = _parameter(c3d, "POINT", "RATE")
     fps = float(rate_raw[0]) if rate_raw is not None and len(rate_raw) else 0.0
-    if not fps > 0:
-        raise DataFormatError(f"{path}: parameter POINT:RATE is {rate_raw!r}; expected a rate > 0")
+    if not 0.1 <= fps <= 1e5:
+        raise DataFormatError(
+            f"{path}: parameter POINT:RATE is {rate_raw!r}; expected a rate of 0.1 to 1e5 Hz"
+        )
     if up == "auto":
         screen = _parameter(c3d, "POINT", "Y_SCREEN")
         up = "y" if screen and str(screen[0]).strip().upper() == "+Y" else "z"
@@ -143,6 +150,7 @@ def read_c3d(path: str | Path, up: str = "auto") -> Markers:
     xyz *= UNIT_SCALES[units]
     if up == "z":
         xyz = xyz @ _Z_UP_TO_Y_UP.T
+    xyz = check_positions(str(path), xyz, fps, "a marker", gaps=True, repair=repair)
     empty = [label for label, g in zip(labels, gap.all(axis=0), strict=True) if g]
     if empty:
         raise DataFormatError(
@@ -202,8 +210,35 @@ def write_c3d(markers: Markers, path: str | Path, units: str = "mm") -> None:
         "residuals": residuals,
         "camera_masks": np.zeros((7, markers.n_markers, markers.n_frames), dtype=bool),
     }
-    with atomic_path(path, suffix=".c3d") as tmp:
-        c3d.write(str(tmp))
+    try:
+        with atomic_path(path, suffix=".c3d") as tmp:
+            c3d.write(str(tmp))
+            _check_written(tmp, points[:3], ~gap.T, path)
+    except OSError as err:
+        if isinstance(err, OutputError):
+            raise
+        raise OutputError(f"{path}: {err.strerror or err}") from None
+
+
+def _check_written(tmp: Path, points: np.ndarray, valid: np.ndarray, path: Path) -> None:
+    """Read a written C3D back: complete (size), and every point as written.
+
+    ezc3d reports no write error (a full disk or a file-size limit leaves a short
+    file), so the file is checked before it gets its final name. ``points`` (3, M, F)
+    in file units, ``valid`` (M, F) False at gaps.
+    """
+    try:
+        _check_not_truncated(tmp)
+        back = np.asarray(_ezc3d().c3d(str(tmp))["data"]["points"], dtype=float)[:3]
+    except (DataFormatError, RuntimeError, OSError) as err:
+        raise OutputError(f"{path}: the written file does not read back complete ({err}); "
+                          "is the disk full or a file-size limit reached?") from None  # fmt: skip
+    scale = max(1.0, float(np.abs(points).max()))
+    if back.shape != points.shape or not np.allclose(
+        back[:, valid], points[:, valid], rtol=1e-6, atol=1e-6 * scale
+    ):
+        raise OutputError(f"{path}: the written file reads back different points (cut short: "
+                          "is the disk full or a file-size limit reached?)")  # fmt: skip
 
 
 def marker_table(markers: Markers) -> pd.DataFrame:
