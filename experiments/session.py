@@ -141,8 +141,7 @@ class Session:
         self.plans = self._plans()
         self.verify_files = verify_files and stimset is not None
         if self.verify_files:
-            rows = [p.stimulus for p in self.plans] + [p.target for p in self.plans if p.target]
-            verify(stimset, rows)
+            verify(stimset, self._used_rows())
         self.observer = (
             None if simulate is None else SimulatedObserver(design, simulate, participant)
         )
@@ -211,6 +210,19 @@ class Session:
                 plan.target_side = self._side(trial)
             plans.append(plan)
         return plans
+
+    def _used_rows(self) -> list[dict]:
+        """Manifest rows this session may show (a staircase: every level of its factor)."""
+        rows = [p.stimulus for p in self.plans if p.stimulus]
+        rows += [p.target for p in self.plans if p.target]
+        if self.design.response == "staircase":
+            factor = self.design.staircase["factor"]
+            target = self.design.response_opts["target"]
+            for cond in self.design.conditions():
+                for level in self.design.factors[factor]:
+                    c = cond | {factor: level}
+                    rows += self._rows_for(c) + self._rows_for(c | target)
+        return rows
 
     def _side(self, trial: Trial) -> str:
         seed = self.design.order_seed(self.participant, self.session) + trial.index

@@ -162,3 +162,91 @@ def test_refresh_check():
     D = 1 / 60
     assert [missed_refreshes(x * D, D) for x in (1.0, 1.4, 1.6, 2.0, 3.0, 4.0)] == [
         0, 0, 1, 1, 2, 3]  # fmt: skip
+
+
+STAIRCASE = """
+[experiment]
+name = "stair"
+seed = 5
+response = "staircase"
+
+[stimuli]
+manifest = "{manifest}"
+
+[factors]
+source = ["synth"]
+morph = [0.2, 0.4, 0.6, 0.8, 1.0]
+
+[response]
+target = {{ source = "original" }}
+
+[staircase]
+factor = "morph"
+method = "{method}"
+start = 1.0
+steps = [0.2]
+n_up = 1
+n_down = 3
+n_trials = 40
+
+[observer.choice]
+threshold = 0.5
+width = 0.1
+lapse = 0.02
+"""
+
+
+@pytest.fixture(scope="module")
+def morph_set(tmp_path_factory):
+    from experiments_support import video_set
+
+    folder = tmp_path_factory.mktemp("morph")
+    levels = {"source": ["original", "synth"], "morph": [0.2, 0.4, 0.6, 0.8, 1.0]}
+    return folder, video_set(folder / "stim", levels, seconds=0.1)
+
+
+@pytest.mark.parametrize("method", ["updown", "questplus"])
+def test_staircase_runs_psychopy_handlers_and_resumes_alike(morph_set, tmp_path, method):
+    from experiments.session import Session
+    from experiments.stimset import resolve
+
+    folder, manifest = morph_set
+    path = tmp_path / "stair.toml"
+    path.write_text(STAIRCASE.format(manifest=manifest, method=method))
+    d = edesign.load(path)
+    whole = Session(d, "01", "1", tmp_path / "a", resolve(d), simulate=2).simulate()
+    x = [r["staircase_intensity"] for r in whole]
+    assert len(whole) == 40 and set(x) <= {0.2, 0.4, 0.6, 0.8, 1.0}
+    assert all(r["target_stimulus"].startswith("source-original") for r in whole)
+    assert all(f"morph-{r['morph']}" in r["stimulus"] for r in whole)
+    assert 0.3 <= np.mean(x[-15:]) <= 0.8 and x[0] == 1.0  # it came down towards threshold
+    # cut after 17 trials, resume: the staircase is replayed from the recorded answers
+    Session(d, "01", "1", tmp_path / "b", resolve(d), simulate=2).simulate()
+    tsv = next((tmp_path / "b").rglob("*_beh.tsv"))
+    lines = tsv.read_text().splitlines(keepends=True)
+    tsv.write_text("".join(lines[:18]))
+    Session(d, "01", "1", tmp_path / "b", resolve(d), simulate=2, resume=True).simulate()
+    again = read_tsv(tsv)
+    assert [float(r["staircase_intensity"]) for r in again] == x
+    assert [r["correct"] for r in again] == [str(int(r["correct"])) for r in whole]
+
+
+def test_yesno_correct_is_signal_detection(morph_set, tmp_path):
+    from experiments.session import Session
+    from experiments.stimset import resolve
+
+    folder, manifest = morph_set
+    path = tmp_path / "yesno.toml"
+    path.write_text(STAIRCASE.format(manifest=manifest, method="updown")
+                    .replace('"staircase"', '"yesno"').split("[staircase]")[0]
+                    .replace('["synth"]', '["original", "synth"]')
+                    .replace("[0.2, 0.4, 0.6, 0.8, 1.0]", "[1.0]")
+                    + "[[blocks]]\nname = \"main\"\nrepeats = 400\n"
+                    + "[observer.yesno]\ndprime = 2.0\ncriterion = 0.0\n")  # fmt: skip
+    d = edesign.load(path)
+    rows = Session(d, "01", "1", tmp_path, resolve(d), simulate=4, durable=False).simulate()
+    hits = np.mean([r["response"] == "yes" for r in rows if r["source"] == "original"])
+    fas = np.mean([r["response"] == "yes" for r in rows if r["source"] == "synth"])
+    assert abs(hits - 0.841) < 0.05 and abs(fas - 0.159) < 0.05  # Phi(+-d/2)
+    assert all(r["correct"] == ((r["response"] == "yes") == (r["source"] == "original"))
+               for r in rows)  # fmt: skip
