@@ -23,11 +23,13 @@ class HeadingFrameKinematics:
     The same recursion as :func:`synergy_core.body.kinematics.forward_kinematics`
     (``p_j = p_parent + G_parent o_j``, ``G_j = G_parent R_j``), specialised for the
     generator: only rotating joints get matrices, and joints without children need
-    no world rotation.
+    no world rotation. ``kernels="compiled"``: :meth:`positions_from_dofs` as one
+    compiled loop over the avatars (:func:`~synergy_core.synthesis.kernels.heading_frame_fk`).
     """
 
-    def __init__(self, skeleton, dof_flat: np.ndarray | None = None):
+    def __init__(self, skeleton, dof_flat: np.ndarray | None = None, kernels: str = "array"):
         self.skeleton = skeleton
+        self.kernels = kernels
         self.rotating = skeleton.rotating
         has_child = np.zeros(skeleton.n_joints, bool)
         has_child[skeleton.parents[1:]] = True
@@ -45,6 +47,14 @@ class HeadingFrameKinematics:
 
     def positions_from_dofs(self, dofs: np.ndarray) -> np.ndarray:
         """Joint positions (N, J, 3) from DOF angles (N, D) (``dof_flat`` given)."""
+        if self.kernels == "compiled":
+            from synergy_core.synthesis.kernels import heading_frame_fk
+
+            sk = self.skeleton
+            return heading_frame_fk(
+                np.ascontiguousarray(dofs, dtype=float), self._dof_axis, self._dof_row,
+                self._row, sk.parents, sk.offsets, self._needs_global,
+            )
         comp = np.zeros((3, len(self.rotating), dofs.shape[0]))
         comp[self._dof_axis, self._dof_row] = dofs.T
         return self._chain(rodrigues(comp[0], comp[1], comp[2]))

@@ -78,6 +78,10 @@ class OnlineGenerator:
         Starting phase of each avatar, in cycles [0, 1).
     positions, headings : ndarray, optional
         Start positions ``(N, 2)`` (x, z metres) and headings ``(N,)`` (radians).
+    kernels : {"compiled", "array"}
+        Oscillators, table mapping and mixture, forward kinematics and foot planting
+        as compiled loops over the avatars (:mod:`~synergy_core.synthesis.kernels`), or
+        as array operations; both give the same angles and positions (to rounding).
     one_shot_joints : sequence of str, optional
         Joints whose DOFs (and their descendants') take the one-shot movement. Default:
         chosen per triggered style from its weights on the one-shot source: the arm
@@ -100,7 +104,11 @@ class OnlineGenerator:
         positions: np.ndarray | None = None,
         headings: np.ndarray | None = None,
         one_shot_joints=None,
+        kernels: str = "compiled",
     ):
+        if kernels not in ("compiled", "array"):
+            raise SynthesisError(f"kernels must be 'compiled' or 'array', got {kernels!r}")
+        self.kernels = kernels
         if int(n_avatars) < 1:
             raise SynthesisError(f"n_avatars must be at least 1, got {n_avatars}")
         if evaluator not in ("table", "exact"):
@@ -145,8 +153,8 @@ class OnlineGenerator:
         self._one_shot_weights = np.zeros((N, D, n_o))  # masked w_io of the triggered style
         self._one_shot_shift = np.zeros((N, D, n_o))
         self._one_shot_rest = np.zeros((N, D, n_o))  # f_o at rest, subtracted: no jump
-        self.planter = FootPlanter(self.skeleton, N, positions, headings)
-        self._kinematics = HeadingFrameKinematics(self.skeleton, self._dof_flat)
+        self.planter = FootPlanter(self.skeleton, N, positions, headings, kernels=kernels)
+        self._kinematics = HeadingFrameKinematics(self.skeleton, self._dof_flat, kernels)
         self.angles = np.zeros((N, len(model.dof_labels)))
 
     # -- set-up helpers -----------------------------------------------------------------
@@ -422,11 +430,18 @@ class OnlineGenerator:
         if coupling is not None:
             force = np.zeros(self.osc.shape[:2]) if force is None else force
             force[:, 0] += coupling
-        omega = self._omega0[:, None]
-        zeta = self.mapping.zeta_ratio * omega
-        self.osc = rk4_step(
-            van_der_pol, self.osc, self.dt, zeta, self.mapping.a, omega, self.k, force
-        )
+        if self.kernels == "compiled":
+            from synergy_core.synthesis.kernels import vdp_rk4
+
+            force = np.zeros(self.osc.shape[:2]) if force is None else force
+            m = self.mapping
+            self.osc = vdp_rk4(self.osc, self.dt, m.zeta_ratio, m.a, self._omega0, self.k, force)
+        else:
+            omega = self._omega0[:, None]
+            zeta = self.mapping.zeta_ratio * omega
+            self.osc = rk4_step(
+                van_der_pol, self.osc, self.dt, zeta, self.mapping.a, omega, self.k, force
+            )
         if len(self.O):
             y = rk4_step(point_attractor, self.attractor, self.dt, self._u, self._pulse)
             self.attractor = np.clip(y, 0.0, 1.0)
@@ -464,17 +479,31 @@ class OnlineGenerator:
         """
         m = self.mapping
         z = m.scaled_state(self.osc, self._omega0[:, None])
-        if self.evaluator == "table":
-            f = m.periodic_table_cells(z, self._phi_cells)
+        if self.evaluator == "table" and self.kernels == "compiled":
+            x = self._compiled_mixture()
         else:
-            f = m.periodic_exact(z, self.phi)
-        x = self.means + np.einsum("ndj,ndj->nd", self.weights, f)
+            if self.evaluator == "table":
+                f = m.periodic_table_cells(z, self._phi_cells)
+            else:
+                f = m.periodic_exact(z, self.phi)
+            x = self.means + np.einsum("ndj,ndj->nd", self.weights, f)
         if len(self.O):
             x += self._gait_cycle_term(z[:, 0])
             ell = np.broadcast_to(m.logit(self.attractor)[:, None], (self.n_avatars, len(self.O)))
             delta = self._one_shot_eval(ell, self._one_shot_shift) - self._one_shot_rest
             x += np.einsum("ndj,ndj->nd", self._one_shot_weights, delta)
         return x
+
+    def _compiled_mixture(self) -> np.ndarray:
+        from synergy_core.synthesis.kernels import periodic_mixture
+
+        m = self.mapping
+        r0, r1 = m.r_range
+        return periodic_mixture(
+            self.osc, self._omega0, m.sigma_[0, 0], m.sigma_[1, 1], self._phi_cells,
+            m._flat_table, m.n_r, float(r0), float(r1), m.n_theta, m._row_stride,
+            self.means, self.weights,
+        )
 
     def positions(self, angles: np.ndarray) -> np.ndarray:
         """Forward kinematics in the heading frame, then foot-planted propagation."""

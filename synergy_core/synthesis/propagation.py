@@ -21,6 +21,7 @@ import numpy as np
 from synergy_core.body.anatomy import find_joint, require_joints
 from synergy_core.body.motion import Motion
 from synergy_core.body.skeleton import Skeleton
+from synergy_core.errors import ConfigError
 
 
 def foot_points(skeleton: Skeleton) -> np.ndarray:
@@ -71,6 +72,9 @@ class FootPlanter:
         The stance foot turns the body only while it is flat: heel and toe heights
         differ by less than ``flat_slope`` times the heel-toe distance (0.25: about 14
         degrees of pitch).
+    kernels : {"compiled", "array"}
+        One compiled loop over the avatars (:func:`~synergy_core.synthesis.kernels.
+        planter_step`), or the same step as array operations; the same positions.
 
     Attributes
     ----------
@@ -89,7 +93,11 @@ class FootPlanter:
         positions: np.ndarray | None = None,
         headings: np.ndarray | None = None,
         flat_slope: float = 0.25,
+        kernels: str = "compiled",
     ):
+        if kernels not in ("compiled", "array"):
+            raise ConfigError(f"kernels must be 'compiled' or 'array', got {kernels!r}")
+        self.kernels = kernels
         self.skeleton = skeleton
         self.flat_slope = float(flat_slope)
         self.feet = foot_points(skeleton)
@@ -143,6 +151,8 @@ class FootPlanter:
         ndarray, shape (N, J, 3)
             World joint positions, metres.
         """
+        if self.kernels == "compiled":
+            return self._step_compiled(local)
         N = local.shape[0]
         idx = np.arange(N)
         pts = local[:, self.feet.reshape(-1)].reshape(N, 2, 2, 3)  # (N, foot, heel|toe, 3)
@@ -172,6 +182,22 @@ class FootPlanter:
         self._anchor_world = wpts[idx, self.stance, self._anchor_point]
         self._foot_yaw = foot_yaw[idx, self.stance]
         self._flat = flat_now[idx, self.stance]
+        self._started = True
+        return world
+
+    def _step_compiled(self, local: np.ndarray) -> np.ndarray:
+        from synergy_core.synthesis.kernels import planter_step
+
+        # new state arrays each step, as the array form makes (callers may hold the old)
+        self.heading, self.translation = self.heading.copy(), self.translation.copy()
+        self.stance, self._anchor_world = self.stance.copy(), self._anchor_world.copy()
+        self._anchor_point, self._foot_yaw = self._anchor_point.copy(), self._foot_yaw.copy()
+        self._flat = self._flat.copy()
+        world = planter_step(
+            np.ascontiguousarray(local, dtype=float), self.feet, self.flat_slope, self._started,
+            self.heading, self.translation, self.stance, self._anchor_world,
+            self._anchor_point, self._foot_yaw, self._flat,
+        )
         self._started = True
         return world
 
