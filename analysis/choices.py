@@ -139,6 +139,12 @@ def _loglinear(k: float, n: float) -> float:
     return (k + 0.5) / (n + 1.0)
 
 
+def _dprime_2afc(pc: list[float], n: float) -> np.ndarray:
+    """``sqrt(2) z(pc)`` with pc kept within the log-linear range (no infinite d')."""
+    p = np.clip(pc, _loglinear(0, n), _loglinear(n, n))
+    return np.sqrt(2) * stats.norm.ppf(p)
+
+
 def sdt(hits: int, n_signal: int, false_alarms: int, n_noise: int) -> dict:
     """d', criterion and an approximate 95 % interval of d' (log-linear rates).
 
@@ -228,7 +234,7 @@ def detection(data: pd.DataFrame, target: tuple[str, str] | None = None) -> pd.D
             for participant, g in sel.groupby("participant", observed=True):
                 k, n = int(g["correct"].sum()), len(g)
                 lo, hi = _wilson(k, n)
-                d = np.sqrt(2) * stats.norm.ppf([_loglinear(k, n), lo, hi])
+                d = _dprime_2afc([_loglinear(k, n), lo, hi], n)
                 per.append({"participant": str(participant), "condition": cond,
                             "dprime": float(d[0]), "criterion": float("nan"), "pc": k / n,
                             "ci_low": float(d[1]), "ci_high": float(d[2]), "pc_ci_low": lo,
@@ -240,11 +246,20 @@ def detection(data: pd.DataFrame, target: tuple[str, str] | None = None) -> pd.D
 
 
 def _pool_rows(per: list[dict], cond: str, task: str, criterion: bool) -> list[dict]:
+    """The pooled row: means over participants with t intervals (clipped to what a
+    proportion can be); when every participant has the same value, the Wilson interval
+    of the summed counts (and, in 2AFC, its d' transform)."""
     if len(per) < 2:
         return []
     t = pd.DataFrame(per)
     d, dlo, dhi = _pooled(t["dprime"], 0.0)
     pc, plo, phi = _pooled(t["pc"], 0.5)
+    if not np.isfinite(plo):
+        k, n = float((t["pc"] * t["n_trials"]).sum()), float(t["n_trials"].sum())
+        plo, phi = _wilson(k, n)
+        if task == "2afc":
+            dlo, dhi = (float(v) for v in _dprime_2afc([plo, phi], n))
+    plo, phi = max(plo, 0.0), min(phi, 1.0)
     return [{"participant": POOLED, "condition": cond, "dprime": d,
              "criterion": float(t["criterion"].mean()) if criterion else float("nan"),
              "pc": pc, "ci_low": dlo, "ci_high": dhi, "pc_ci_low": plo, "pc_ci_high": phi,
@@ -255,6 +270,10 @@ def verdicts(table: pd.DataFrame) -> list[str]:
     """The thesis's question per task and foil, answered from the pooled rows."""
     lines = []
     for _, r in table[table["participant"] == POOLED].iterrows():
+        if not np.isfinite(r["ci_low"]):
+            lines.append(f"{r['task']} {r['condition']}: d' = {r['dprime']:.2f}, no interval "
+                         "(every participant answered alike)")
+            continue
         holds = r["ci_low"] <= 0 <= r["ci_high"]
         what = "indistinguishable from" if holds else "distinguishable from"
         lines.append(

@@ -107,8 +107,7 @@ def _recovery(argv: list[str]) -> int:
     p.add_argument("--out", help="keep the simulated sessions and the per-data-set table here")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     a = _parse(p, argv)
-    res = run_recovery(a.datasets, a.participants, seed=a.seed, out=a.out,
-                       progress=None if a.json else sys.stderr)
+    res = run_recovery(a.datasets, a.participants, seed=a.seed, out=a.out, progress=sys.stderr)
     if a.json:
         print(json.dumps(res))
     else:

@@ -46,7 +46,7 @@ def comparisons(data: pd.DataFrame, target: tuple[str, str] | None) -> pd.DataFr
 
 
 def bradley_terry(pairs: pd.DataFrame, reference: str | None = None,
-                  prior_precision: float = 0.01) -> pd.DataFrame:  # fmt: skip
+                  prior_precision: float = 0.1) -> pd.DataFrame:  # fmt: skip
     """Bradley-Terry scale values ``log p_i - log p_ref`` with 95 % intervals.
 
     Parameters
@@ -56,7 +56,8 @@ def bradley_terry(pairs: pd.DataFrame, reference: str | None = None,
     reference : str, optional
         Condition with scale 0 (default: the most frequent one, e.g. the target).
     prior_precision : float
-        Precision of choix's Gaussian prior on the log-strengths (weak by default).
+        Precision of choix's Gaussian prior on the log-strengths (sd 3.2 by default: weak,
+        but it keeps a condition that never wins finite).
 
     Returns
     -------
