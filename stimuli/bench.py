@@ -34,6 +34,7 @@ from stimuli.render import (
     floor_mesh,
     rotation_towards,
 )
+from synergy_core.config import option
 
 SIZES = ((640, 480), (1280, 720))
 AVATARS = (1, 16)
@@ -189,8 +190,10 @@ def register(sub) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--frames", type=int, default=10, help="frames per timed run (default 10)")
-    p.add_argument("--repeats", type=int, default=3, help="timed runs per case (median)")
+    p.add_argument("--frames", type=option(1, 10**5, integer=True),
+                   default=10, help="frames per timed run (default 10)")  # fmt: skip
+    p.add_argument("--repeats", type=option(1, 1000, integer=True),
+                   default=3, help="timed runs per case (median)")  # fmt: skip
     p.add_argument(
         "--antialias", choices=("msaa", "none"), default="msaa", help="same for both renderers"
     )

@@ -18,11 +18,14 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from synergy_core.config import option
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bvh", help="BVH reader/writer speed against baselines")
     p.add_argument("--file", metavar="PATH", help="BVH file (default: walk-take test.bvh)")
-    p.add_argument("--repeats", type=int, default=5, help="timed runs per reader (median)")
+    p.add_argument("--repeats", type=option(1, 1000, integer=True),
+                   default=5, help="timed runs per reader (median)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_run)
 

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from synergy_core.config import option
 from synergy_core.dynamics.contraction import VDP_DEFAULTS, ContractionReport, analyse
 from synergy_core.dynamics.coupling import TOPOLOGIES, CouplingError
 
@@ -30,6 +31,10 @@ def _load_adjacency(path: str) -> np.ndarray:
         return np.loadtxt(p, delimiter="," if p.suffix == ".csv" else None, ndmin=2)
     except ValueError as err:
         raise CouplingError(f"adjacency file {path}: not a numeric matrix ({err})") from err
+
+
+#: Largest graph analysed: the dense eigen-analysis needs about 3 n^2 doubles (2.4 GB).
+MAX_N = 10000
 
 
 def format_report(report: ContractionReport) -> str:
@@ -79,15 +84,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "(thesis 2.15, 2.28, 2.34).",
     )
     p.add_argument("--topology", choices=sorted(TOPOLOGIES), help="named coupling graph")
-    p.add_argument("--n", type=int, help="number of coupled avatars (leader not counted)")
+    p.add_argument("--n", type=option(1, MAX_N, integer=True),
+                   help="number of coupled avatars (leader not counted)")  # fmt: skip
     p.add_argument("--adjacency", metavar="FILE", help="user adjacency matrix (.csv, .txt, .npy)")
-    p.add_argument("--k", type=float, required=True, help="coupling gain, 1/s")
-    p.add_argument("--alpha", type=float, default=0.0, help="leader gain, 1/s (default 0)")
+    p.add_argument("--k", type=option(-1e6, 1e6), required=True, help="coupling gain, 1/s")
+    p.add_argument("--alpha", type=option(0.0, 1e6),
+                   default=0.0, help="leader gain, 1/s (default 0)")  # fmt: skip
     p.add_argument("--oscillator", choices=["hopf", "vdp"], default="hopf")
-    p.add_argument("--zeta", type=float, default=VDP_DEFAULTS["zeta"], help="Van der Pol zeta")
-    p.add_argument("--a", type=float, default=VDP_DEFAULTS["a"], help="Van der Pol a")
+    p.add_argument("--zeta", type=option(0.0, 1e3, lo_open=True),
+                   default=VDP_DEFAULTS["zeta"], help="Van der Pol zeta")  # fmt: skip
+    p.add_argument("--a", type=option(0.0, 1e3, lo_open=True),
+                   default=VDP_DEFAULTS["a"], help="Van der Pol a")  # fmt: skip
     p.add_argument(
-        "--omega0", type=float, default=VDP_DEFAULTS["omega0"], help="Van der Pol omega0, rad/s"
+        "--omega0", type=option(0.0, 1e4, lo_open=True), default=VDP_DEFAULTS["omega0"],
+        help="Van der Pol omega0, rad/s",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_run)

@@ -26,6 +26,7 @@ import numpy as np
 import pandas as pd
 
 from synergy_core.atomic import atomic_path
+from synergy_core.config import option
 from synergy_core.dynamics.convergence import ConvergenceError, run
 from synergy_core.dynamics.coupling import TOPOLOGIES
 from synergy_core.dynamics.sweep import SweepResult, slopes, sweep
@@ -229,12 +230,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--n", default="3..20", help="group sizes: 'LO..HI' or '3,5,8'")
     p.add_argument("--k", help="coupling gains, comma list, 1/s")
     p.add_argument("--k-over-bound", help="gains as multiples of each condition's bound")
-    p.add_argument("--alpha", type=float, default=0.0, help="leader gain, 1/s")
-    p.add_argument("--n-sims", type=int, default=100, help="simulations per condition")
-    p.add_argument("--duration", type=float, help="simulated seconds (default: from the rate)")
-    p.add_argument("--period", type=float, default=1.0, help="oscillator period, s")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--processes", type=int, help="local worker processes (default: all CPUs)")
+    p.add_argument("--alpha", type=option(0.0, 1e6), default=0.0, help="leader gain, 1/s")
+    p.add_argument("--n-sims", type=option(1, 10**6, integer=True),
+                   default=100, help="simulations per condition")  # fmt: skip
+    p.add_argument("--duration", type=option(0.0, 86400.0, lo_open=True),
+                   help="simulated seconds (default: from the rate)")  # fmt: skip
+    p.add_argument("--period", type=option(0.0, 1e3, lo_open=True),
+                   default=1.0, help="oscillator period, s")  # fmt: skip
+    p.add_argument("--seed", type=option(0, 2**32 - 1, integer=True), default=0)
+    p.add_argument("--processes", type=option(1, 1024, integer=True),
+                   help="local worker processes (default: all CPUs)")  # fmt: skip
     p.add_argument("--scheduler", metavar="ADDRESS", help="run the sweep on this Dask scheduler")
     p.add_argument("--out", metavar="DIR", help="write tables and figures here")
     p.add_argument("--no-figures", action="store_true", help="tables only")

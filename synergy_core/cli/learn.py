@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from synergy_core.cli.data_map import add_joint_map_option, joint_map_of
+from synergy_core.config import option
 from synergy_core.errors import SynergyError
 
 MAX_PCA = 30
@@ -45,14 +46,17 @@ def register(sub) -> None:
     add_joint_map_option(p)
     p.add_argument("--sources", default="1-8", help="numbers of sources, e.g. 1-8 or 2,3,4")
     p.add_argument("--out", required=True, type=Path, help="output folder")
-    p.add_argument("--T", type=int, default=100, help="samples per gait cycle")
-    p.add_argument("--restarts", type=int, default=3, help="anechoic restarts")
-    p.add_argument("--seed", type=int, default=0, help="random_state of every fit")
-    p.add_argument("--model-sources", type=int, default=3,
+    p.add_argument("--T", type=option(8, 10000, integer=True),
+                   default=100, help="samples per gait cycle")  # fmt: skip
+    p.add_argument("--restarts", type=option(1, 100, integer=True),
+                   default=3, help="anechoic restarts")  # fmt: skip
+    p.add_argument("--seed", type=option(0, 2**32 - 1, integer=True),
+                   default=0, help="random_state of every fit")  # fmt: skip
+    p.add_argument("--model-sources", type=option(1, 64, integer=True), default=3,
                    help="periodic sources of the saved anechoic model")
     p.add_argument("--no-heldout-style", action="store_true",
                    help="skip the leave-one-style-out split (faster)")
-    p.add_argument("--processes", type=int, default=os.cpu_count() or 1,
+    p.add_argument("--processes", type=option(1, 1024, integer=True), default=os.cpu_count() or 1,
                    help="worker processes for the comparison (default: all cores)")
     p.set_defaults(func=run)
 

@@ -19,6 +19,7 @@ import numpy as np
 
 from synergy_core.atomic import atomic_path
 from synergy_core.cli.data_map import add_joint_map_option, joint_map_of
+from synergy_core.config import option
 from synergy_core.demixing.model_store import load_model, model_files
 from synergy_core.errors import SynergyError
 
@@ -36,8 +37,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="morph: straight -> turning -> run -> straight with a one-shot "
         "movement mid-walk; walk: steady walking (default morph)",
     )
-    p.add_argument("--seconds", type=float, default=20.0, help="duration (default 20)")
-    p.add_argument("--fps", type=float, default=120.0, help="synthesis rate in Hz (default 120)")
+    p.add_argument("--seconds", type=option(0.0, 86400.0, lo_open=True),
+                   default=20.0, help="duration (default 20)")  # fmt: skip
+    p.add_argument("--fps", type=option(1.0, 1000.0),
+                   default=120.0, help="synthesis rate in Hz (default 120)")  # fmt: skip
     p.add_argument("--out", required=True, metavar="FILE.bvh", help="BVH output")
     p.add_argument("--csv", metavar="FILE.csv", help="joint-angle CSV (default beside --out)")
     for role in ("straight", "turn", "run", "one-shot"):
@@ -47,7 +50,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="J1,J2",
         help="joints (with their children) that take the one-shot movement",
     )
-    p.add_argument("--coupling", type=float, default=2.0, help="intra-avatar coupling k (1/s)")
+    p.add_argument("--coupling", type=option(0.0, 1e4),
+                   default=2.0, help="intra-avatar coupling k (1/s)")  # fmt: skip
     p.add_argument(
         "--reconstruction",
         metavar="TABLE.csv",
