@@ -1,0 +1,205 @@
+"""The ``[stimuli.live]`` table of an experiment design: live walkers or crowds per trial.
+
+A design shows live stimuli instead of a manifest's videos when its ``[stimuli]`` table
+holds ``live``; every error names the file and ``stimuli.live.<key>``. Keys (defaults
+in brackets)::
+
+    kind          "walker" | "crowd"
+    duration_s    presentation duration, seconds [3.0]
+    display       "pointlight" | "avatar" ["pointlight"]; a design factor "display" wins
+    render        "offscreen" | "direct" ["offscreen"] (avatars into the window)
+    dot_deg       point-light dot diameter, degrees [0.25]
+    field_deg     [width, height] of a walker's field, degrees [[8.0, 10.0]]
+    separation_deg  distance between the two fields of a side-by-side pair [9.0]
+    azimuth_deg, elevation_deg  viewing direction [0, 0]
+    # walker
+    model         a SynergyModel file or folder, or "quick" ["quick"]
+    style         gait style ["straight"]
+    in_place      walk on a treadmill [true]
+    parameter     "eta" | "noise_sd": the live parameter the staircase or a factor of
+                  that name sets [eta]
+    eta, noise_sd defaults of the synthesised walker [1.0, 0.0]
+    # crowd
+    scenario      a scenario file or shipped name
+    coupling_levels  {level = k / bound}: the design factor "coupling" sets the gain
+                  as a multiple of the contraction bound (DESIGN.md 6)
+    [[stimuli.live.interaction]]  key, action (trigger | perturb | steer-left |
+                  steer-right | steer-straight), avatar [0], duration_s [1.0],
+                  frequency_scale [1.5]
+
+In a two-alternative design (``2afc`` or ``staircase``) a walker trial shows two
+walkers side by side: the recorded cycle (``eta = 0``) on ``target_side`` and the
+synthesised one (the live parameter) on the other side.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import cache
+from pathlib import Path
+
+from synergy_core import SynergyError
+
+KINDS = ("walker", "crowd")
+PARAMETERS = ("eta", "noise_sd")
+DEFAULTS = {
+    "kind": None, "duration_s": 3.0, "display": "pointlight", "render": "offscreen",
+    "dot_deg": 0.25, "field_deg": [8.0, 10.0], "separation_deg": 9.0, "azimuth_deg": 0.0,
+    "elevation_deg": 0.0, "model": "quick", "style": "straight", "in_place": True,
+    "parameter": "eta", "eta": 1.0, "noise_sd": 0.0, "scenario": None,
+    "coupling_levels": {}, "interaction": [],
+}  # fmt: skip
+INTERACTION_KEYS = {"key", "action", "avatar", "duration_s", "frequency_scale"}
+
+
+class LiveDesignError(SynergyError, ValueError):
+    """The ``[stimuli.live]`` table is invalid (names the file and the key)."""
+
+
+def _fail(path, key: str, problem: str):
+    raise LiveDesignError(f"{path}: [stimuli.live.{key}] {problem}")
+
+
+def _number(path, key: str, value, positive: bool = False) -> float:
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    if not ok or (positive and value <= 0):
+        _fail(path, key, f"must be a {'positive ' if positive else ''}number, got {value!r}")
+    return float(value)
+
+
+def check(path: Path, table: dict, factors: dict) -> dict:
+    """Validate a ``[stimuli.live]`` table; the table with defaults filled in.
+
+    Parameters
+    ----------
+    path : Path
+        The design file (for messages).
+    table : dict
+    factors : dict
+        The design's factors (``display``, ``coupling`` and the live parameter's
+        levels are checked against the table).
+    """
+    from experiments.live.stimulus import Interaction
+
+    if not isinstance(table, dict):
+        _fail(path, "", "must be a table")
+    unknown = sorted(set(table) - set(DEFAULTS))
+    if unknown:
+        _fail(path, unknown[0], f"unknown key; keys are {', '.join(sorted(DEFAULTS))}")
+    t = DEFAULTS | table
+    if t["kind"] not in KINDS:
+        _fail(path, "kind", f"{t['kind']!r}: use walker or crowd")
+    for key in ("duration_s", "dot_deg", "separation_deg"):
+        t[key] = _number(path, key, t[key], positive=True)
+    for key in ("azimuth_deg", "elevation_deg", "eta", "noise_sd"):
+        t[key] = _number(path, key, t[key])
+    if not 0 <= t["eta"] <= 1 or t["noise_sd"] < 0:
+        _fail(path, "eta", "eta must be in [0, 1] and noise_sd >= 0")
+    field = t["field_deg"]
+    if not isinstance(field, list) or len(field) != 2:
+        _fail(path, "field_deg", f"must be [width, height] in degrees, got {field!r}")
+    t["field_deg"] = [_number(path, "field_deg", v, positive=True) for v in field]
+    levels = list(factors.get("display", [t["display"]]))
+    if any(v not in ("pointlight", "avatar") for v in levels):
+        _fail(path, "display", f"display levels must be pointlight or avatar, got {levels}")
+    if t["render"] not in ("offscreen", "direct"):
+        _fail(path, "render", f"{t['render']!r}: use offscreen or direct")
+    if t["parameter"] not in PARAMETERS:
+        _fail(path, "parameter", f"{t['parameter']!r}: use one of {', '.join(PARAMETERS)}")
+    if not isinstance(t["in_place"], bool) or not isinstance(t["style"], str):
+        _fail(path, "in_place", "in_place must be true/false and style a string")
+    if t["kind"] == "crowd":
+        if not isinstance(t["scenario"], str):
+            _fail(path, "scenario", "a crowd needs a scenario file or a shipped scenario name")
+        cl = t["coupling_levels"]
+        if not isinstance(cl, dict):
+            _fail(path, "coupling_levels", "must be a table level = k / bound")
+        for level, value in cl.items():
+            _number(path, f"coupling_levels.{level}", value)
+        missing = [lv for lv in factors.get("coupling", []) if str(lv) not in cl]
+        if missing:
+            _fail(path, "coupling_levels", f"gives no k / bound for coupling levels {missing}")
+    interactions = []
+    for i, item in enumerate(t["interaction"]):
+        where = f"interaction[{i}]"
+        if not isinstance(item, dict) or set(item) - INTERACTION_KEYS or "key" not in item:
+            keys = ", ".join(sorted(INTERACTION_KEYS))
+            _fail(path, where, f"needs key and action; keys are {keys}")
+        try:
+            interactions.append(Interaction(**item))
+        except (TypeError, SynergyError) as err:
+            _fail(path, where, str(err))
+    t["interaction"] = interactions
+    return t
+
+
+def columns(live: dict) -> tuple[str, ...]:
+    """The extra trial-TSV columns of a live design's stimuli."""
+    from experiments.live.stimulus import LiveCrowdStimulus, LiveWalkerStimulus
+
+    return (LiveWalkerStimulus if live["kind"] == "walker" else LiveCrowdStimulus).columns
+
+
+@cache
+def _model(spec: str):
+    """The SynergyModel of ``model`` (cached per process)."""
+    from synergy_core.crowd import synergy_model
+
+    return synergy_model(spec)
+
+
+@cache
+def _recorded(spec: str):
+    """The recorded cycles of the model's styles (cached per process)."""
+    from experiments.live.synthesis import recorded_cycles
+
+    return recorded_cycles(_model(spec))
+
+
+def live_stimulus(live: dict, condition: dict, intensity: float | None = None,
+                  target_side: str | None = None):  # fmt: skip
+    """The TrialStimulus of one trial.
+
+    Parameters
+    ----------
+    live : dict
+        A checked ``[stimuli.live]`` table (:func:`check`).
+    condition : dict
+        The trial's factor levels (``display``, ``coupling``, the live parameter).
+    intensity : float, optional
+        The staircase's level of the live parameter.
+    target_side : {"left", "right"}, optional
+        Side of the recorded walker in a two-alternative trial.
+    """
+    from experiments.live.stimulus import Field, LiveCrowdStimulus, LiveWalkerStimulus
+
+    common = dict(
+        duration_s=live["duration_s"], mode=str(condition.get("display", live["display"])),
+        render=live["render"], dot_deg=live["dot_deg"], interactions=live["interaction"],
+    )  # fmt: skip
+    w, h = live["field_deg"]
+    view = dict(size_deg=(w, h), azimuth_deg=live["azimuth_deg"],
+                elevation_deg=live["elevation_deg"])  # fmt: skip
+    if live["kind"] == "crowd":
+        level = condition.get("coupling")
+        k_over_bound = None if level is None else float(live["coupling_levels"][str(level)])
+        return LiveCrowdStimulus(live["scenario"], k_over_bound=k_over_bound,
+                                 fields=(Field(**view),), **common)  # fmt: skip
+    parameter = live["parameter"]
+    value = intensity if intensity is not None else condition.get(parameter, live[parameter])
+    synth = {"eta": live["eta"], "noise_sd": live["noise_sd"], parameter: float(value)}
+    if target_side is None:
+        recorded = str(condition.get("source", "")) == "recorded"
+        eta = (0.0 if recorded else synth["eta"],)
+        fields = (Field(**view),)
+    else:
+        x = live["separation_deg"] / 2.0
+        eta = (0.0, synth["eta"]) if target_side == "left" else (synth["eta"], 0.0)
+        fields = (Field((0,), (-x, 0.0), **view), Field((1,), (x, 0.0), **view))
+    noise = synth["noise_sd"]
+    recorded = _recorded(live["model"]) if min(eta) < 1 else None
+    return LiveWalkerStimulus(_model(live["model"]), live["style"], eta=eta, noise_sd=noise,
+                              noise_avatars=[i for i, e in enumerate(eta) if e > 0],
+                              recorded=recorded,
+                              spacing_m=0.0, in_place=live["in_place"], fields=fields,
+                              **common)  # fmt: skip

@@ -1,0 +1,235 @@
+"""Live walkers in the frame loop (issue 12), under a private Xvfb.
+
+Time-locking (content time k D, 60 vs 120 Hz, stalls), the recorded-synthesised morph,
+visual angle, both avatar paths, and interactive input through the real keyboard path
+(keys typed with xdotool, received by PsychoPy's ptb Keyboard). The walkers come from
+a small anechoic model of the real DeepMimic gait cycles (few iterations).
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+
+import numpy as np
+import pytest
+
+from experiments.live.selftest import crowd_scenario, show
+from experiments.live.stimulus import Field, Interaction, LiveCrowdStimulus, LiveWalkerStimulus
+from experiments.live.synthesis import MorphedGenerator, TimeLock, WalkerSynthesis, substeps
+
+W, H = 800, 600
+WIDTH_CM, DISTANCE_CM = 53.0, 60.0
+
+
+@pytest.fixture(scope="module")
+def win():
+    from experiments.xvfb import virtual_display
+
+    with virtual_display():
+        from psychopy import monitors, visual
+
+        mon = monitors.Monitor("test-live", width=WIDTH_CM, distance=DISTANCE_CM, autoLog=False)
+        mon.setSizePix([W, H])
+        window = visual.Window(size=(W, H), units="pix", monitor=mon, color=(-1, -1, -1),
+                               allowGUI=False, checkTiming=False, waitBlanking=False)  # fmt: skip
+        yield window
+        window.close()
+
+
+@pytest.fixture(scope="module")
+def live_model(tmp_path_factory):
+    """(model, saved file): 3 anechoic sources of the DeepMimic walking, turning, running."""
+    from synergy_core.body import gait
+    from synergy_core.demixing import AnechoicDemixing
+    from synergy_core.demixing.datamatrix import StyleMatrix
+    from synergy_core.demixing.evaluation import fit_matrix
+    from synergy_core.demixing.model import SynergyModel
+    from synergy_core.demixing.model_store import QUICK_CLIPS
+    from synergy_core.io.datasets import load_dataset
+
+    clips = load_dataset("deepmimic")
+    cycles = gait.cycle_set({c: clips[c] for c in QUICK_CLIPS})
+    matrix = StyleMatrix.from_cycle_set(cycles)
+    est = AnechoicDemixing(n_sources=3, n_restarts=1, max_iter=50, random_state=0)
+    fit_matrix(est, matrix)
+    prov = {"dataset": "deepmimic", "clips": list(QUICK_CLIPS)}
+    model = SynergyModel.from_estimator(est, matrix, cycles.skeleton, "anechoic", prov)
+    path = tmp_path_factory.mktemp("model") / "anechoic"
+    model.save(path)
+    return model, path.with_suffix(".json")
+
+
+def _by_time(trace, D):
+    """Shown positions keyed by the refresh count of their content time."""
+    return {int(round(t / D)): p for t, p in trace}
+
+
+def test_substeps_keep_content_on_the_step_grid():
+    assert substeps(1 / 60) == 2 and substeps(1 / 120) == 1
+    assert substeps(1 / 59.94) == 2 and substeps(1 / 50) == 3
+    assert substeps(1 / 144, 1 / 240) == 2
+
+
+def test_time_lock_runs_the_missed_steps(live_model):
+    model, _ = live_model
+    D = 1 / 60
+    walker = WalkerSynthesis(model, D / substeps(D), 1)
+    lock = TimeLock(walker, D)
+    lock.advance(3 * D)
+    assert lock.steps == 6
+    lock.advance(9 * D)  # refreshes 4..8 were missed: content skips ahead
+    assert lock.steps == 18 and math.isclose(lock.time_s, 9 * D)
+    assert math.isclose(walker.generator.time, 9 * D)
+
+
+def test_morph_between_recorded_and_synthesised(live_model):
+    """eta = 1 is the online synthesis exactly; eta = 0 replays the recorded cycle, which
+    the synthesis approximates at the same phase (the angle-to-cycle-time map is right)."""
+    from experiments.live.synthesis import recorded_cycles
+    from synergy_core.synthesis.generator import OnlineGenerator
+
+    model, _ = live_model
+    rec = recorded_cycles(model)
+    dt = 1 / 120
+    plain = OnlineGenerator(model, 1, "straight", dt)
+    morph = MorphedGenerator(model, 3, "straight", dt, recorded=rec, eta=[1.0, 0.0, 0.5])
+    synth, recorded = [], []
+    for _ in range(int(round(float(model.period_s[0]) / dt))):
+        a_plain, _ = plain.step()
+        a, _ = morph.step()
+        np.testing.assert_allclose(a[0], a_plain[0], atol=1e-12)
+        np.testing.assert_allclose(a[1], morph.recorded_angles()[1], atol=1e-12)
+        np.testing.assert_allclose(a[2], 0.5 * (a[0] + a[1]), atol=1e-12)
+        synth.append(a[0])
+        recorded.append(a[1])
+    synth, recorded = np.array(synth), np.array(recorded)
+    err = np.sqrt(np.mean((synth - recorded) ** 2))
+    shifted = np.sqrt(np.mean((synth - np.roll(recorded, len(recorded) // 2, axis=0)) ** 2))
+    assert err < 0.5 * shifted  # aligned in phase, not just the same range
+
+
+def test_pixels_per_degree_and_dot_size(win):
+    """A 1-degree dot is 2 d tan(0.5 deg) (cm) times pixels/cm wide in the window."""
+    from experiments.live.draw import FieldView, PointLightDrawer, pixels_per_degree
+
+    ppd = pixels_per_degree(win)
+    expected = 2 * DISTANCE_CM * math.tan(math.radians(0.5)) * W / WIDTH_CM
+    assert ppd == pytest.approx(expected, rel=1e-3)
+
+    class OneMarker:
+        labels = ("head",)
+
+        def positions(self, joints):
+            return joints[:, :1]
+
+    view = FieldView(np.array([[-1.0, 0, -1], [1, 2, 1]]), size_deg=(10.0, 10.0))
+    drawer = PointLightDrawer(win, view, OneMarker(), 1, dot_deg=1.0)
+    drawer.draw(np.array([[[0.0, 1.0, 0.0]]]))
+    frame = np.asarray(win._getFrame(buffer="back"))[..., 0]
+    win.flip()
+    rows, cols = np.nonzero(frame > 128)
+    assert cols.max() - cols.min() + 1 == pytest.approx(ppd, abs=2)
+    assert rows.max() - rows.min() + 1 == pytest.approx(ppd, abs=2)
+    assert np.mean(cols) == pytest.approx(W / 2, abs=1.5)  # centre of the box at the centre
+
+
+def test_sixty_and_hundred_twenty_hz_trace_the_same_path(win, live_model):
+    model, _ = live_model
+    traces = {}
+    for hz in (60, 120):
+        D = 1 / hz
+        stim = LiveWalkerStimulus(model, duration_s=1.0, record=True)
+        flips = show(win, stim, D, vsync=False)
+        stim.close()
+        ks = [round(content / D) for _, content in flips]
+        assert ks[0] == 0 and all(b > a for a, b in zip(ks, ks[1:], strict=False))
+        assert 0.9 < ks[-1] * D < 1.0  # shown until the duration, never past it
+        for i, (_, content) in enumerate(flips):
+            assert content == pytest.approx(ks[i] * D, abs=1e-12)  # k D
+            assert stim.content_times[i] == pytest.approx(content, abs=1e-9)  # what it shows
+        traces[hz] = {round(t * 120): p for t, p in stim.trace}
+    common = sorted(set(traces[60]) & set(traces[120]))
+    assert len(common) >= 15  # (drops under load leave fewer)
+    diff = max(np.abs(traces[60][c] - traces[120][c]).max() for c in common)
+    assert diff < 1e-3  # metres
+
+
+def test_stall_skips_content_ahead(win, live_model):
+    from experiments.timing import missed_refreshes
+
+    model, _ = live_model
+    D = 1 / 60
+    stalled = LiveWalkerStimulus(model, duration_s=0.6, record=True)
+    flips = show(win, stalled, D, vsync=False, stall=(10, 0.1))
+    clean = LiveWalkerStimulus(model, duration_s=0.6, record=True)
+    show(win, clean, D, vsync=False)
+    stalled.close(), clean.close()
+    missed = missed_refreshes(flips[10][0] - flips[9][0], D)  # the stalled flip came late
+    jump = round((flips[11][1] - flips[10][1]) / D)  # the next one skips the content ahead
+    assert missed >= 5 and jump >= 6 and abs(jump - 1 - missed) <= 1
+    a, b = _by_time(stalled.trace, D), _by_time(clean.trace, D)
+    for k in set(a) & set(b):  # the content of each time is the same, never slowed
+        np.testing.assert_allclose(a[k], b[k], atol=1e-12)
+
+
+@pytest.mark.parametrize("render", ["offscreen", "direct"])
+def test_avatars_drawn_inside_their_field(win, live_model, render):
+    from stimuli.render import Look
+
+    model, _ = live_model
+    field = Field(centre_deg=(-4.0, 0.0), size_deg=(12.0, 14.0))
+    stim = LiveWalkerStimulus(model, duration_s=0.2, mode="avatar", render=render,
+                              fields=(field,), look=Look(antialias="none", floor=False),
+                              interval_s=1 / 60)  # fmt: skip
+    stim.prepare(win)
+    stim.draw(0, 0.0)
+    frame = np.asarray(win._getFrame(buffer="back")).astype(int)
+    win.flip()
+    stim.close()
+    from experiments.live.draw import _field_pixels
+
+    x0, y0, w, h = _field_pixels(win, stim.views[0])
+    img = frame[::-1]  # rows bottom-up like GL
+    inside = img[y0 : y0 + h, x0 : x0 + w]
+    background = np.round(np.array(Look().background) * 255)
+    figure = np.abs(inside - background).sum(axis=-1) > 30
+    assert 0.01 < figure.mean() < 0.5  # a walker, not an empty or a filled field
+    outside = img.copy()
+    outside[y0 : y0 + h, x0 : x0 + w] = 0
+    assert outside.max() == 0  # nothing drawn outside the field (black window)
+
+
+def test_key_perturbs_a_crowd_from_the_next_refresh(win, live_model, tmp_path):
+    """A key typed by xdotool at a known time changes the walkers from the next refresh on;
+    the logged latency is under 1.5 intervals plus the input delay."""
+    from psychopy import core
+    from psychopy.hardware import keyboard
+
+    _, model_path = live_model
+    scenario = crowd_scenario(3, tmp_path, str(model_path))
+    D = 1 / 60
+    kb = keyboard.Keyboard(backend="ptb")
+    key = Interaction("space", "perturb", avatar=0, frequency_scale=2.0)
+    stims = [LiveCrowdStimulus(scenario, duration_s=1.0, interactions=(key,), record=True)
+             for _ in range(2)]  # fmt: skip
+    show(win, stims[1], D, vsync=False, kb=kb)  # the twin: no key typed
+    win.monitorFramePeriod = D
+    stims[0].prepare(win)
+    kb.clearEvents()
+    t_inject = core.getTime() + 0.5
+    subprocess.Popen(["xdotool", "sleep", "0.5", "key", "space"])
+    show(win, stims[0], D, vsync=False, kb=kb, prepare=False)
+    for s in stims:
+        s.close()
+    cols = stims[0].extra_columns()
+    assert cols["key"] == "space" and stims[1].extra_columns()["key"] is None
+    assert cols["effect_frame"] == cols["key_frame"]  # drawn in the refresh after the poll
+    effect_t = stims[0].content_times[cols["effect_frame"]]
+    a, b = _by_time(stims[0].trace, D), _by_time(stims[1].trace, D)
+    k_effect = round(effect_t / D)
+    for k in set(a) & set(b):
+        moved = np.abs(a[k] - b[k]).max()
+        assert (moved > 1e-5) if k >= k_effect else (moved == 0.0)
+    input_delay_ms = 1e3 * (cols["key_time_s"] - t_inject)
+    assert 0 < cols["input_latency_ms"] < 1.5 * D * 1e3 + max(input_delay_ms, 0.0)
