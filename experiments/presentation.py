@@ -80,12 +80,16 @@ class Display:
         self.logfile = logging.LogFile(str(log_path), level=logging.INFO, filemode="a")
         d = design.display
         full, size = _window_size(window)
+        level = logging.console.level
+        logging.console.setLevel(logging.ERROR)  # "no saved calibration": the design has it
         mon = monitors.Monitor("synergy-lab", width=d["width_cm"], distance=d["distance_cm"],
                                autoLog=False)  # fmt: skip
         kwargs = {"size": size} if not full else {}
         self.win = visual.Window(fullscr=full, units="pix", monitor=mon, color=d["color"],
                                  allowGUI=False, checkTiming=False, waitBlanking=True,
                                  **kwargs)  # fmt: skip
+        logging.flush()  # messages are filtered when flushed
+        logging.console.setLevel(level)
         mon.setSizePix(list(self.win.size))
         core.rush(True)  # real-time priority where permitted (PsychoPy logs when not)
         self.kb = keyboard.Keyboard(backend="ptb")
