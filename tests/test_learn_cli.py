@@ -51,3 +51,5 @@ def test_bench_learn_json(capsys):
     assert set(report["median_fit_s"]) == {"anechoic", "pca", "ica"}
     assert report["ratio_to_pca"]["pca"]["1"] == 1.0
     assert report["median_fit_s"]["anechoic"]["1"] > 0 and report["threads"] == 1
+    fit = report["anechoic_fits"]["1"]
+    assert report["converged"]["1"] is fit["converged"] and 0 <= fit["restarts_converged"] <= 3

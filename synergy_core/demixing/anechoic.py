@@ -69,8 +69,12 @@ class AnechoicDemixing(DemixingBase):
         Quality of the fit of the training matrix.
     n_iter_ : int
         Alternations of the kept start.
+    converged_ : bool
+        Whether the kept start reached the tolerance (False: it stopped at ``max_iter``).
     restart_q_ : ndarray, shape (n_restarts,)
         Q reached by every start.
+    restart_converged_ : ndarray of bool, shape (n_restarts,)
+        Whether each start reached the tolerance before ``max_iter``.
 
     Notes
     -----
@@ -143,7 +147,7 @@ class AnechoicDemixing(DemixingBase):
         T = X.shape[1]
         max_delay = self._max_delay(T)
         rng = np.random.default_rng(self.random_state)
-        best, restart_q = None, []
+        best, restart_q, restart_converged = None, [], []
         for r in range(int(self.n_restarts)):
             if r == 0 and self.init == "nmf+pca":
                 start = pca_start(Xc, self.n_sources)
@@ -151,25 +155,30 @@ class AnechoicDemixing(DemixingBase):
                 start = nmf_start(Xc, self.n_sources, periodic, max_delay, self.n_harmonics, rng)
             result = self._alternate(Xc, *start, periodic, max_delay)
             restart_q.append(1.0 - result[3] / np.linalg.norm(Xc))
+            restart_converged.append(result[5])
             if best is None or result[3] < best[3]:
                 best = result
-        sources, weights, delays, _, n_iter = best
+        sources, weights, delays, _, n_iter, converged = best
         sources, weights, delays = _canonical(sources, weights, delays, periodic)
         self._finish_fit(X, sources, weights, delays, periodic)
         self.n_iter_ = n_iter
+        self.converged_ = bool(converged)
         self.restart_q_ = np.asarray(restart_q)
+        self.restart_converged_ = np.asarray(restart_converged, bool)
         return self
 
     def _alternate(self, Xc, sources, weights, delays, periodic, max_delay):
         """Alternate steps 2a-2c of DESIGN.md 2 until the residual stops improving.
 
-        Returns sources, weights, delays, residual norm, iterations.
+        Returns sources, weights, delays, residual norm, iterations, and whether the
+        tolerance was reached (else the loop stopped at ``max_iter``).
         """
         sources, weights, delays = sources.copy(), weights.copy(), delays.copy()
         P, Q = np.flatnonzero(periodic), np.flatnonzero(~periodic)
         C = weights[:, :, None] * shifted_sources(sources, delays, periodic)  # (m, n, T)
         err_prev = np.linalg.norm(Xc - C.sum(axis=1))
         n_iter = escapes = 0
+        converged = False
         while n_iter < int(self.max_iter):
             n_iter += 1
             _delay_weight_pass(Xc, sources, weights, delays, C, periodic, max_delay)
@@ -195,10 +204,11 @@ class AnechoicDemixing(DemixingBase):
                 escapes += 1
                 if pair_sweep(Xc, sources, weights, delays, C, periodic):
                     err_prev = np.linalg.norm(Xc - C.sum(axis=1))
+                    converged = False  # the alternation goes on from the better delays
                     continue
             if converged:
                 break
-        return sources, weights, delays, err_prev, n_iter
+        return sources, weights, delays, err_prev, n_iter, converged
 
     def _fit_rows_centred(self, Xc):
         """Delays and weights of new rows by alternating step 2a, then a joint weight fit."""

@@ -11,11 +11,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from synergy_core.demixing.shifts import padded_length, shift
+from synergy_core.demixing.shifts import padded_length, phasors, shift
 
 
-def _lag_scores(R: np.ndarray, s: np.ndarray, periodic: bool, max_delay: float):
+def _lag_scores(R: np.ndarray, s: np.ndarray, periodic: bool, max_delay: float, spectra=None):
     """Least-squares score c^2 / e for every admissible integer lag.
+
+    ``spectra``: the rfft of R (along its rows) and of s, for a periodic source.
 
     Returns
     -------
@@ -24,7 +26,8 @@ def _lag_scores(R: np.ndarray, s: np.ndarray, periodic: bool, max_delay: float):
     """
     T = R.shape[1]
     if periodic:
-        cc = np.fft.irfft(np.fft.rfft(R, axis=1) * np.conj(np.fft.rfft(s)), n=T, axis=1)
+        Rf, S = spectra
+        cc = np.fft.irfft(Rf * np.conj(S), n=T, axis=1)
         energy = np.full(T, s @ s)
         lags = np.arange(T)
     else:
@@ -55,43 +58,26 @@ def _parabola_vertex(left, centre, right, h):
     return np.where(curvature < 0, np.clip(np.nan_to_num(offset), -h, h), 0.0)
 
 
-def _newton_circular(R: np.ndarray, s: np.ndarray, tau: np.ndarray, n_steps: int = 4):
+def _newton_circular(Rf: np.ndarray, S: np.ndarray, T: int, tau: np.ndarray, n_steps: int = 4):
     """Refine integer lags to the exact maximum of |c(tau)| by Newton steps on c'(tau) = 0.
 
     c(tau) = (1/T) sum_k a_k Re(R(k) conj(S(k)) exp(1j omega_k tau)) is the circular
     cross-correlation as a continuous function of the lag (a_k = 2 except k = 0 and
     Nyquist); steps are limited to one sample and kept only where |c| grows.
+    ``Rf`` (m, T // 2 + 1) and ``S`` are the spectra (rfft) of the rows and the source.
     Returns the delays and the gains c / ||s||^2.
     """
-    T = R.shape[1]
     k = np.arange(T // 2 + 1)
     a = np.full(k.size, 2.0)
     a[0] = 1.0
     if T % 2 == 0:
         a[-1] = 1.0
-    S = np.fft.rfft(s)
     energy = max(float(np.sum(a * np.abs(S) ** 2) / T), 1e-300)
     used = np.flatnonzero(np.abs(S) > 1e-12 * np.abs(S).max())
-    Z = (a * np.fft.rfft(R, axis=1) * np.conj(S) / T)[:, used]  # (m, K')
-    omega = 2 * np.pi * k[used] / T
+    Z = (a * Rf * np.conj(S) / T)[:, used]  # (m, K')
+    from synergy_core.demixing.delay_kernels import newton_rows  # numba only when fitting
 
-    def derivatives(t):
-        e = Z * np.exp(1j * omega * t[:, None])
-        return e.real.sum(1), -(e.imag @ omega), -(e.real @ omega**2)
-
-    c, d1, d2 = derivatives(tau)
-    start = tau.copy()
-    for _ in range(n_steps):
-        with np.errstate(divide="ignore", invalid="ignore"):
-            step = np.nan_to_num(np.where(c * d2 < 0, -d1 / d2, 0.0))
-        if np.abs(step).max() < 1e-7:
-            break
-        candidate = np.clip(tau + step, start - 1.0, start + 1.0)
-        c_new, d1_new, d2_new = derivatives(candidate)
-        better = np.abs(c_new) >= np.abs(c)
-        tau = np.where(better, candidate, tau)
-        c, d1, d2 = (np.where(better, new, old) for new, old in
-                     ((c_new, c), (d1_new, d1), (d2_new, d2)))
+    tau, c = newton_rows(np.ascontiguousarray(Z), k[used], T, np.asarray(tau, float), n_steps)
     return tau, c / energy
 
 
@@ -144,7 +130,10 @@ def fit_delay_weight(
         s(t - tau_i).
     """
     m, T = R.shape
-    lags, score = _lag_scores(R, s, periodic, max_delay if max_delay is not None else T / 2)
+    spectra = (np.fft.rfft(R, axis=1), np.fft.rfft(s)) if periodic else None
+    lags, score = _lag_scores(
+        R, s, periodic, max_delay if max_delay is not None else T / 2, spectra
+    )
     if periodic and bound is not None:
         wrapped = (lags + T / 2) % T - T / 2
         score = np.where(np.abs(wrapped) <= bound, score, -np.inf)
@@ -161,13 +150,13 @@ def fit_delay_weight(
         right = score[rows, np.minimum(best + 1, lags.size - 1)]
     tau = lags[best].astype(float)
     if periodic:
-        tau, w = _newton_circular(R, s, tau)
+        tau, w = _newton_circular(*spectra, T, tau)
         tau = (tau + T / 2) % T - T / 2
         if bound is not None and np.any(np.abs(tau) > bound):
             tau = np.clip(tau, -bound, bound)
             _, w, shifted = _evaluate(R, s, tau, True)
             return tau, w, shifted
-        return tau, w, shift(s, tau, True)
+        return tau, w, np.fft.irfft(spectra[1] * phasors(tau, T // 2 + 1, T), n=T, axis=1)
     tau = _parabolic_linear(R, s, tau, centre, left, right, inside, lags[0], lags[-1])
     _, w, shifted = _evaluate(R, s, tau, False)
     return tau, w, shifted

@@ -17,6 +17,27 @@ def padded_length(T: int) -> int:
     return 2 * T
 
 
+def phasors(tau: np.ndarray, n_bins: int, L: int) -> np.ndarray:
+    """``exp(-2j pi k tau / L)`` for k = 0 .. n_bins - 1, shape ``tau.shape + (n_bins,)``.
+
+    Computed as the powers ``z^k`` of ``z = exp(-2j pi tau / L)`` by doubling (the
+    powers 0..n-1 times ``z^n`` give n..2n-1; relative rounding error below about
+    ``log2(n_bins)`` times ten machine epsilons) instead of one complex exponential
+    per bin.
+    """
+    tau = np.asarray(tau, float)
+    z = np.exp(-2j * np.pi * tau / L)
+    out = np.empty(tau.shape + (n_bins,), complex)
+    out[..., 0] = 1.0
+    filled = 1
+    while filled < n_bins:
+        take = min(filled, n_bins - filled)
+        z_filled = out[..., filled - 1] * z
+        np.multiply(out[..., :take], z_filled[..., None], out=out[..., filled : filled + take])
+        filled += take
+    return out
+
+
 def circular_shift(s: np.ndarray, tau: np.ndarray) -> np.ndarray:
     """Circularly shift signals by ``tau`` samples: returns s(t - tau).
 
@@ -32,8 +53,7 @@ def circular_shift(s: np.ndarray, tau: np.ndarray) -> np.ndarray:
     ndarray, shape broadcast(s.shape[:-1], tau.shape) + (T,)
     """
     T = s.shape[-1]
-    k = np.arange(T // 2 + 1)
-    phase = np.exp(-2j * np.pi * k * np.asarray(tau, float)[..., None] / T)
+    phase = phasors(tau, T // 2 + 1, T)
     return np.fft.irfft(np.fft.rfft(s, axis=-1) * phase, n=T, axis=-1)
 
 
@@ -54,8 +74,7 @@ def linear_shift(s: np.ndarray, tau: np.ndarray) -> np.ndarray:
     """
     T = s.shape[-1]
     L = padded_length(T)
-    k = np.arange(L // 2 + 1)
-    phase = np.exp(-2j * np.pi * k * np.asarray(tau, float)[..., None] / L)
+    phase = phasors(tau, L // 2 + 1, L)
     return np.fft.irfft(np.fft.rfft(s, n=L, axis=-1) * phase, n=L, axis=-1)[..., :T]
 
 

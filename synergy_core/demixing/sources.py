@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.sparse.linalg import LinearOperator, cg
 
-from synergy_core.demixing.shifts import padded_length
+from synergy_core.demixing.shifts import padded_length, phasors
 
 
 def max_harmonic(T: int, n_harmonics: int | None) -> int:
@@ -45,9 +45,8 @@ def periodic_sources(
     """
     T = R.shape[1]
     K = max_harmonic(T, n_harmonics)
-    k = np.arange(1, K + 1)
-    omega = 2 * np.pi * k / T  # (K,)
-    A = weights[None] * np.exp(-1j * omega[:, None, None] * delays[None])  # (K, m, n)
+    # A_ij(k) = w_ij exp(-1j omega_k tau_ij), omega_k = 2 pi k / T, k = 1..K
+    A = np.moveaxis(weights[..., None] * phasors(delays, K + 1, T)[..., 1:], -1, 0)  # (K, m, n)
     Xk = np.fft.rfft(R, axis=1)[:, 1 : K + 1].T  # (K, m)
     AH = np.conj(np.swapaxes(A, 1, 2))  # (K, n, m)
     gram = AH @ A  # (K, n, n)
