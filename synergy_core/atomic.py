@@ -24,12 +24,15 @@ def atomic_path(path: str | Path, suffix: str | None = None) -> Iterator[Path]:
         that choose a format by suffix still work).
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(
-        dir=path.parent,
-        prefix=f".{path.name}.",
-        suffix=suffix if suffix is not None else path.suffix,
-    )
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(
+            dir=path.parent,
+            prefix=f".{path.name}.",
+            suffix=suffix if suffix is not None else path.suffix,
+        )
+    except OSError as err:  # name the file asked for, not the temporary
+        raise type(err)(err.errno, err.strerror, str(path)) from None
     os.close(fd)
     # mkstemp makes the file private (0600); give it the permissions a plain open() would
     umask = os.umask(0)

@@ -74,7 +74,8 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)  # fmt: skip
         return 130
     except OSError as err:  # the operating system refused: one line, the path and the cause
-        where = f"{err.filename}: " if err.filename else ""
+        path = err.filename2 or err.filename  # a rename names its target second
+        where = f"{path}: " if path else ""
         print(f"synergy: error: {where}{err.strerror or err}", file=sys.stderr)
         return 1
 

@@ -407,7 +407,7 @@ def _build_motion(path: Path, joints: list[_Joint], values: np.ndarray, frame_ti
             cols.append(rot_cols)
     if by_order:
         rot = np.concatenate([np.ravel(c) for _, c in by_order.values()]).astype(int)
-        check_angles(str(path), values[:, rot], 1.0 / frame_time)
+        check_angles(str(path), values[:, rot], 1.0 / frame_time, rot)
     # one vectorised Euler conversion per rotation order, over all frames and joints
     for order, (js, cols) in by_order.items():
         rotations[:, js] = euler_to_matrix(np.deg2rad(values[:, np.array(cols)]), order)

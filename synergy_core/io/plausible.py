@@ -30,8 +30,12 @@ class RepairedDataWarning(UserWarning):
     """Impossible frames were replaced by interpolation; the message lists them."""
 
 
-def check_angles(source: str, degrees: np.ndarray, fps: float) -> None:
+def check_angles(
+    source: str, degrees: np.ndarray, fps: float, columns: np.ndarray | None = None
+) -> None:
     """Refuse non-finite or absurd rotation channels, shape (F, C), naming the frame.
+
+    ``columns`` (C,) gives each channel's column in the file's frame lines.
 
     Raises
     ------
@@ -40,9 +44,11 @@ def check_angles(source: str, degrees: np.ndarray, fps: float) -> None:
     bad = ~np.isfinite(degrees) | (np.abs(degrees) > MAX_ANGLE_DEG)
     if bad.any():
         f, c = np.argwhere(bad)[0]
+        column = c if columns is None else int(columns[c])
         raise DataFormatError(
-            f"{source}: frame {f} (t = {f / fps:.3f} s): rotation channel {c} is "
-            f"{degrees[f, c]!r} degrees; accepted: finite, |angle| <= {MAX_ANGLE_DEG:g}"
+            f"{source}: frame {f} (t = {f / fps:.3f} s): rotation channel in column {column} "
+            f"is {float(degrees[f, c])!r} degrees; accepted: finite, |angle| <= "
+            f"{MAX_ANGLE_DEG:g}"
         )
 
 
