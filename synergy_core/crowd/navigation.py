@@ -212,6 +212,8 @@ class Pairs:
         Floor positions the pairs were found at, metres.
     a, b : ndarray of int, shape (P,)
         The two avatars of each pair.
+    nearest : float, optional
+        The smallest distance of a pair, metres, if known (else computed on demand).
 
     Attributes
     ----------
@@ -223,10 +225,13 @@ class Pairs:
         ``|d|``, metres.
     """
 
-    def __init__(self, positions: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
+    def __init__(
+        self, positions: np.ndarray, a: np.ndarray, b: np.ndarray, nearest: float | None = None
+    ) -> None:
         self.positions = positions
         self.a = a
         self.b = b
+        self._nearest = nearest
 
     @cached_property
     def i(self) -> np.ndarray:
@@ -249,10 +254,9 @@ class Pairs:
 
     def min_distance(self) -> float:
         """Smallest distance between the avatars of a pair, metres (inf without pairs)."""
-        if not len(self.a):
-            return np.inf
-        d = self.positions[self.b] - self.positions[self.a]
-        return float(np.sqrt(np.einsum("pa,pa->p", d, d).min()))
+        if self._nearest is None:
+            self._nearest = pair_kernels.nearest_pair_distance(self.positions, self.a, self.b)
+        return float(self._nearest)
 
     def within(self, radius: float) -> Pairs:
         """The pairs closer than ``radius`` metres."""
@@ -277,7 +281,7 @@ def neighbour_pairs(positions: np.ndarray, radius: float) -> Pairs:
     positions = np.ascontiguousarray(positions, dtype=float)
     if len(positions) < 2:
         empty = np.zeros(0, np.int64)
-        return Pairs(positions, empty, empty)
+        return Pairs(positions, empty, empty, np.inf)
     return Pairs(positions, *pair_kernels.unordered_pairs(positions, float(radius)))
 
 

@@ -13,8 +13,9 @@ import numpy as np
 
 
 @nb.njit(cache=True)
-def unordered_pairs(pos: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
-    """Unordered pairs (a, b) of points (N, 2) closer than ``radius`` (each pair once).
+def unordered_pairs(pos: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """Unordered pairs (a, b) of points (N, 2) closer than ``radius`` (each pair once),
+    and the smallest distance between the points of a pair (``inf`` without pairs).
 
     Points are sorted into square cells of side ``radius`` (cell keys row by row),
     and each point is compared with the points after it in its own and the eight
@@ -48,6 +49,7 @@ def unordered_pairs(pos: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndar
     a = np.empty(total, np.int64)
     b = np.empty(total, np.int64)
     r2 = radius * radius
+    nearest = np.inf
     m = 0
     for p in range(n):
         x, z = sp[p, 0], sp[p, 1]
@@ -55,11 +57,24 @@ def unordered_pairs(pos: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndar
             for q in range(ranges[p, row, 0], ranges[p, row, 1]):
                 dx = sp[q, 0] - x
                 dz = sp[q, 1] - z
-                if dx * dx + dz * dz <= r2:
+                d2 = dx * dx + dz * dz
+                if d2 <= r2:
                     a[m] = order[p]
                     b[m] = order[q]
                     m += 1
-    return a[:m], b[:m]
+                    nearest = min(nearest, d2)
+    return a[:m], b[:m], np.sqrt(nearest)
+
+
+@nb.njit(cache=True)
+def nearest_pair_distance(pos: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """Smallest distance between the points of the pairs (a, b), ``inf`` without pairs."""
+    best = np.inf
+    for e in range(a.shape[0]):
+        dx = pos[b[e], 0] - pos[a[e], 0]
+        dz = pos[b[e], 1] - pos[a[e], 1]
+        best = min(best, dx * dx + dz * dz)
+    return np.sqrt(best)
 
 
 @nb.njit(cache=True, inline="always")
