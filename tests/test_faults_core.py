@@ -101,9 +101,9 @@ def test_bvh_with_an_impossible_frame_is_refused_or_repaired(tmp_path, walk):
         read_bvh(path)
     with pytest.warns(RepairedDataWarning, match="1 impossible frame"):
         fixed = read_bvh(path, repair=True)
-    original = read_bvh(tmp_path / "take.bvh", repair=True).root_positions
     assert np.abs(fixed.root_positions[7] - walk.root_positions[7]).max() < 0.05
-    assert np.allclose(np.delete(original, 7, 0), np.delete(walk.root_positions, 7, 0), atol=1e-5)
+    others = np.delete(fixed.root_positions, 7, 0)
+    assert np.allclose(others, np.delete(walk.root_positions, 7, 0), atol=1e-5)
     values[0], values[5] = str(values[1]), "1e9"  # a huge angle instead
     text[first + 7] = " ".join(values)
     path.write_text("\n".join(text))
