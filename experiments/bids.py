@@ -190,9 +190,14 @@ class SessionWriter:
         if self.durable:
             os.fsync(f.fileno())
 
-    def write_trial(self, row: dict, frames: list[tuple]) -> None:
-        """Append one finished trial: its frame rows, then its trial row, both fsync'd."""
-        self._append(self._frames, ["\t".join(format_value(v) for v in fr) for fr in frames])
+    def write_trial(self, row: dict, frames: list[tuple] | list[str]) -> None:
+        """Append one finished trial: its frame rows, then its trial row, both fsync'd.
+
+        ``frames`` are tuples in FRAME_COLUMNS order, or lines already formatted.
+        """
+        if frames and not isinstance(frames[0], str):
+            frames = ["\t".join(format_value(v) for v in fr) for fr in frames]
+        self._append(self._frames, frames)
         self._append(self._trials, ["\t".join(format_value(row.get(c)) for c in self.columns)])
 
     def close(self) -> None:

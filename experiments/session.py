@@ -12,6 +12,7 @@ on ``--resume`` they are replayed from the recorded answers.
 from __future__ import annotations
 
 import datetime
+import functools
 import json
 import platform
 from dataclasses import dataclass
@@ -31,6 +32,17 @@ from experiments.observer import Answer, SimulatedObserver
 from experiments.presentation import TrialResult
 from experiments.stimset import StimulusSet, verify
 from experiments.timing import stimulus_stats
+
+
+@functools.cache
+def software_versions() -> dict:
+    """Versions for the sidecar (PsychoPy's from its metadata: no import needed)."""
+    from importlib.metadata import version
+
+    import synergy_core
+
+    return {"synergy-lab": synergy_core.__version__, "psychopy": version("psychopy"),
+            "python": platform.python_version(), "numpy": np.__version__}  # fmt: skip
 
 
 @dataclass
@@ -100,7 +112,8 @@ class SyntheticPresenter:
         r_onset = t0 if tl["respond_during_stimulus"] else offset + tl["blank_s"]
         rt = r_onset + answer.rt_s - t0
         self.t = max(offset, r_onset + answer.rt_s) + tl["feedback_s"]
-        frames = [(trial, i, f, self.D * 1e3 if i else None, 0, i * self.D, "stimulus")
+        ms = f"{self.D * 1e3:.6f}"
+        frames = [f"{trial}\t{i}\t{f:.6f}\t{ms if i else 'n/a'}\t0\t{i * self.D:.6f}\tstimulus"
                   for i, f in enumerate(flips)]  # fmt: skip
         stats = stimulus_stats([None] + [self.D] * (n - 1), self.D)
         return TrialResult(float(t0), float(offset), float(r_onset), answer.value, float(rt),
@@ -261,10 +274,6 @@ class Session:
     # -- running -----------------------------------------------------------------------
 
     def sidecar(self, display: dict, completed: bool) -> None:
-        import psychopy
-
-        import synergy_core
-
         previous = {}
         if self.paths.sidecar.exists():
             previous = json.loads(self.paths.sidecar.read_text())
@@ -291,10 +300,7 @@ class Session:
                 "n_trials": len(self.plans),
             },  # fmt: skip
             "Stimuli": {"manifest": str(self.stimset.manifest) if self.stimset else None},
-            "SoftwareVersions": {
-                "synergy-lab": synergy_core.__version__, "psychopy": psychopy.__version__,
-                "python": platform.python_version(), "numpy": np.__version__,
-            },  # fmt: skip
+            "SoftwareVersions": software_versions(),
             "Display": display,
             "Session": {"started": started or now, "resumed": resumed, "completed": completed,
                         "participant_info": self.participant_info},  # fmt: skip
@@ -342,15 +348,15 @@ class Session:
         return row
 
     def simulate(self) -> list[dict]:
-        """Run the pending trials with the synthetic presenter (no window)."""
+        """Run the pending trials with the synthetic presenter (no window).
+
+        The sidecar is written once, at the end (a simulation has nothing to lose).
+        """
         self.open()
         rows = []
         duration = self.stimset.duration_s() if self.stimset else self.design.stimuli.get(
             "render", {}).get("duration_s", 2.0)  # fmt: skip
         presenter = SyntheticPresenter(self.design, duration)
-        self.sidecar({"refresh_hz_expected": self.design.display["refresh_hz"],
-                      "refresh_hz_measured": None, "simulated": True, "window": None,
-                      "xvfb": False}, completed=False)  # fmt: skip
         for plan in self.pending:
             if self.staircase is not None:
                 self._staircase_plan(plan)

@@ -110,9 +110,10 @@ def stimulus_stats(intervals_s: list[float | None], refresh_s: float) -> dict:
     trial (the onset's: since the last fixation flip; None when there was none).
     """
     iv = np.asarray([i for i in intervals_s if i is not None], float)
+    late = iv[iv > DROP_FACTOR * refresh_s]  # as missed_refreshes, vectorised
     return {
         "n_frames": len(intervals_s),
-        "n_dropped": int(sum(missed_refreshes(i, refresh_s) for i in iv)),
+        "n_dropped": int(np.maximum(1, np.round(late / refresh_s) - 1).sum()),
         "frame_interval_ms_mean": float(iv.mean() * 1e3) if iv.size else None,
         "frame_interval_ms_max": float(iv.max() * 1e3) if iv.size else None,
     }
