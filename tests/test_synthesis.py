@@ -283,6 +283,8 @@ def test_bench_synth_json_contract(model, tmp_path, capsys):
     n = report["realtime_avatars_120hz"]
     assert isinstance(n, int) and n >= 8  # 8 avatars are far below one step per 1/120 s
     assert "forward kinematics" in report["breakdown_ms_at_realtime_count"]
+    assert report["step_ms"][str(n)] <= 1e3 / 120  # the real-time count was run
+    assert isinstance(report["growth_exponent"], float)
 
 
 def test_style_blending_and_morph_weights(model):
