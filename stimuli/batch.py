@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from stimuli.biofactors import BIOMOTION_FACTORS, apply_cell
 from stimuli.camera import CameraRig, Projection
 from stimuli.design import DISPLAYS, FACTORS, Cell, Design
 from stimuli.figures import Figures, load_figures
@@ -28,7 +29,8 @@ from synergy_core.atomic import atomic_path
 from synergy_core.errors import SynergyError
 
 MANIFEST = "manifest.csv"
-COLUMNS = ("path", "sha256", "frames", "fps", "duration_s", "seed", *FACTORS, "repetition")
+COLUMNS = ("path", "sha256", "frames", "fps", "duration_s", "seed", *FACTORS, "repetition",
+           *BIOMOTION_FACTORS)  # fmt: skip
 #: Largest integration step of the online generator, seconds (frames are sub-stepped).
 MAX_ONLINE_DT = 1.0 / 120.0
 
@@ -145,8 +147,9 @@ def render_cell(design: Design, cell: Cell, out_dir: str | Path) -> dict:
         projection=Projection(r["projection"]),
     )
     figures = cell_figures(design, cell)
-    frames = render_frames(figures, rig, r["width"], r["height"], look, seed=cell.seed)
     name = cell.filename(design.suffix)
+    figures, look, rig, extra = apply_cell(design, cell, figures, look, rig, Path(out_dir) / name)
+    frames = render_frames(figures, rig, r["width"], r["height"], look, seed=cell.seed, **extra)
     info = write_video(frames, Path(out_dir) / name, figures.fps)
     return {
         "path": name,

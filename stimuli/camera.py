@@ -14,6 +14,9 @@ import numpy as np
 
 from synergy_core.errors import SynergyError
 
+#: Distance (m) kept around every joint by ``fit`` framing (the body's thickness).
+FIT_PAD_M = 0.12
+
 
 class CameraError(SynergyError, ValueError):
     """A camera is set up with impossible parameters."""
@@ -261,6 +264,15 @@ class CameraRig:
     follow_smoothing_s : float
         Time constant of the follow camera's low-pass filter, seconds.
     projection : Projection
+    framing : {"sphere", "fit"}
+        How an automatic ``distance`` (None) is chosen: ``sphere``: a sphere holding
+        every joint fits the smaller field of view; ``fit``: the nearest distance at
+        which every joint of every avatar projects inside the picture with a margin of
+        ``margin`` of each side (for ``fixed`` and ``follow``; ``orbit`` keeps the sphere),
+        so a crowd fills the picture's width or height.
+    margin : float
+        Fraction of the picture kept free on each side by ``fit`` framing (beyond
+        ``FIT_PAD_M`` around every joint).
     """
 
     kind: str = "fixed"
@@ -270,6 +282,8 @@ class CameraRig:
     orbit_period_s: float = 10.0
     follow_smoothing_s: float = 0.5
     projection: Projection = Projection()
+    framing: str = "sphere"
+    margin: float = 0.04
 
     def __post_init__(self) -> None:
         if self.kind not in ("fixed", "orbit", "follow"):
@@ -281,6 +295,11 @@ class CameraRig:
             raise CameraError(f"camera distance must be positive, got {self.distance}")
         if self.orbit_period_s <= 0 or self.follow_smoothing_s < 0:
             raise CameraError("orbit_period_s must be > 0 and follow_smoothing_s >= 0")
+        if self.framing not in ("sphere", "fit") or not 0 <= self.margin < 0.5:
+            raise CameraError(
+                f"framing must be 'sphere' or 'fit' and margin in [0, 0.5), got "
+                f"{self.framing!r}, {self.margin}"
+            )
 
     def poses(self, positions: np.ndarray, fps: float, width: int, height: int) -> np.ndarray:
         """Camera poses for every frame.
@@ -298,19 +317,78 @@ class CameraRig:
         -------
         ndarray, shape (F, 4, 4)
         """
-        F = positions.shape[0]
         centre, radius = self._target(positions, fps)
+        direction = self._directions(positions, fps)
         distance = self.distance or self._framing_distance(radius, width, height)
+        if self.distance is None and self._fits():
+            fit = self._fit_distance(positions, centre, direction, distance, width, height)
+            centre = centre + self._recentring(positions, centre, direction, fit, width, height)
+            distance = self._fit_distance(positions, centre, direction, 1.5 * distance, width,
+                                          height)  # fmt: skip
+        return look_at(centre + distance * direction, centre)
+
+    def _recentring(self, positions, centre, direction, distance, width, height) -> np.ndarray:
+        """World shift (3,) of the target that centres the joints' mean picture box."""
+        if self.projection.kind != "perspective":
+            return np.zeros(3)
+        poses = look_at(centre + distance * direction, centre)
+        px = project(positions.reshape(len(positions), -1, 3), poses, self.projection, width,
+                     height)  # fmt: skip
+        box_centre = (np.nanmin(px, axis=1) + np.nanmax(px, axis=1)) / 2.0  # (F, 2)
+        dx, dy = np.nanmean(box_centre, axis=0) - [width / 2.0, height / 2.0]
+        metres_per_px = 2.0 * distance * np.tan(self.projection.yfov / 2.0) / height
+        right, up = poses[:, :3, 0].mean(axis=0), poses[:, :3, 1].mean(axis=0)
+        return metres_per_px * (dx * right - dy * up)
+
+    def _fits(self) -> bool:
+        return self.framing == "fit" and self.kind != "orbit"
+
+    def _directions(self, positions: np.ndarray, fps: float) -> np.ndarray:
+        """Unit vectors (F, 3) from the target to the camera."""
+        F = positions.shape[0]
         azimuth = np.deg2rad(azimuth_of(self.viewpoint)) + heading_of(positions)
         if self.kind == "orbit":
             azimuth = azimuth + 2.0 * np.pi * np.arange(F) / (fps * self.orbit_period_s)
         azimuth = np.broadcast_to(azimuth, (F,))
         el = np.deg2rad(self.elevation_deg)
-        direction = np.stack(
+        return np.stack(
             [np.sin(azimuth) * np.cos(el), np.full(F, np.sin(el)), np.cos(azimuth) * np.cos(el)],
             axis=-1,
         )
-        return look_at(centre + distance * direction, centre)
+
+    def _inside(self, positions, centre, direction, distance, width, height) -> bool:
+        """Whether every joint projects inside the picture less the margins."""
+        poses = look_at(centre + distance * direction, centre)
+        lens = self.projection if self.projection.kind == "perspective" else replace(
+            self.projection, ymag=1.0)  # fmt: skip
+        pts = positions.reshape(len(positions), -1, 1, 3)
+        pad = FIT_PAD_M * np.stack([poses[:, :3, 0], -poses[:, :3, 0], poses[:, :3, 1],
+                                    -poses[:, :3, 1]], axis=1)  # fmt: skip
+        pts = (pts + pad[:, None]).reshape(len(positions), -1, 3)
+        px = project(pts, poses, lens, width, height)
+        m = self.margin
+        ok = np.isfinite(px).all(axis=-1)
+        ok &= (px[..., 0] >= m * width) & (px[..., 0] <= (1 - m) * width)
+        ok &= (px[..., 1] >= m * height) & (px[..., 1] <= (1 - m) * height)
+        return bool(ok.all())
+
+    def _fit_distance(self, positions, centre, direction, start, width, height) -> float:
+        """Nearest distance (bisection, 1 % steps) at which :meth:`_inside` holds, on at
+        most 120 frames spread over the clip; ``start`` (the sphere's) always fits."""
+        if self.projection.kind == "orthographic":
+            return start
+        pick = np.unique(np.linspace(0, len(positions) - 1, min(120, len(positions))).astype(int))
+        args = (positions[pick], centre[pick], direction[pick])
+        lo, hi = 0.05 * start, start
+        if not self._inside(*args, hi, width, height):
+            return hi
+        while hi - lo > 0.01 * hi:
+            mid = 0.5 * (lo + hi)
+            if self._inside(*args, mid, width, height):
+                hi = mid
+            else:
+                lo = mid
+        return hi
 
     def _target(self, positions: np.ndarray, fps: float) -> tuple[np.ndarray, float]:
         """Point looked at per frame (F, 3) and the radius (m) of a sphere around it
@@ -332,8 +410,16 @@ class CameraRig:
         p = self.projection
         if p.kind == "perspective" or p.ymag is not None:
             return p
-        _, radius = self._target(positions, fps)
-        return replace(p, ymag=radius / min(1.0, width / height))
+        centre, radius = self._target(positions, fps)
+        if not self._fits():
+            return replace(p, ymag=radius / min(1.0, width / height))
+        # orthographic fit: the half-height that holds every joint's camera-plane offset
+        poses = look_at(centre + (radius + 2.0) * self._directions(positions, fps), centre)
+        rel = positions.reshape(len(positions), -1, 3) - centre[:, None, :]
+        x = np.einsum("fpc,fc->fp", rel, poses[:, :3, 0])
+        y = np.einsum("fpc,fc->fp", rel, poses[:, :3, 1])
+        half = max(np.abs(y).max(), np.abs(x).max() * height / width) / (1.0 - 2.0 * self.margin)
+        return replace(p, ymag=float(half) + 1e-6)
 
     def _framing_distance(self, radius: float, width: int, height: int) -> float:
         """Distance at which a sphere of ``radius`` metres fits the smaller field of view."""

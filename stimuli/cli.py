@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from stimuli.options import add_options as add_biomotion_options
 from stimuli.pointlight import CONDITIONS
 from synergy_core.cli.data_map import add_joint_map_option, joint_map_of
 from synergy_core.errors import SynergyError
@@ -56,6 +57,7 @@ def register(sub) -> None:
     r.add_argument("--antialias", choices=("msaa", "none"), default="msaa")
     r.add_argument("--supersample", type=int, default=1)
     r.add_argument("--seed", type=int, default=0, help="seed of the scrambled conditions")
+    add_biomotion_options(r)
     add_joint_map_option(r)
     r.set_defaults(func=_render)
 
@@ -78,6 +80,7 @@ def register(sub) -> None:
 def _render(args) -> int:
     from stimuli.camera import CameraRig, Projection
     from stimuli.figures import load_figures
+    from stimuli.options import configure as configure_biomotion
     from stimuli.render import Look, render_frames
     from stimuli.video import write_video
 
@@ -107,7 +110,8 @@ def _render(args) -> int:
         projection=Projection("orthographic" if args.orthographic else "perspective"),
     )
     w, h = args.size
-    frames = render_frames(figures, rig, w, h, look, seed=args.seed)
+    figures, look, rig, extra = configure_biomotion(args, figures, look, rig)
+    frames = render_frames(figures, rig, w, h, look, seed=args.seed, **extra)
     info = write_video(frames, args.out, figures.fps)
     print(
         f"wrote {info.path} ({info.frames} frames, {info.width}x{info.height}, "

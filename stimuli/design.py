@@ -49,6 +49,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from stimuli.biofactors import BIOMOTION_FACTORS, biomotion_levels, name_parts
 from stimuli.camera import VIEWPOINTS
 from synergy_core.errors import ConfigError
 
@@ -78,6 +79,8 @@ RENDER_DEFAULTS = {
     "antialias": "msaa",
     "n_avatars": 1,
     "format": "mp4",
+    "body": "smooth",
+    "fourier_out": False,
 }
 
 
@@ -93,14 +96,28 @@ class Cell:
     display: str
     repetition: int
     seed: int
+    treadmill: bool = False
+    azimuth: float | str = "none"
+    lifetime: int = 0
+    dots: int = 8
+    mask: str = "none"
+    mask_dots: int = 50
+    monitor: str = "none"
+    dot_deg: float = 0.0
 
     def factors(self) -> dict:
-        return {f: getattr(self, f) for f in FACTORS} | {"repetition": self.repetition}
+        return ({f: getattr(self, f) for f in FACTORS} | {"repetition": self.repetition}
+                | self.biomotion())  # fmt: skip
+
+    def biomotion(self) -> dict:
+        """Levels of the biological-motion factors (``stimuli.biofactors``)."""
+        return {f: getattr(self, f) for f in BIOMOTION_FACTORS}
 
     def filename(self, suffix: str) -> str:
         """A file name unique to the cell's levels, safe on every file system."""
         parts = [self.source, self.style, f"speed{self.speed:g}", self.scenario,
-                 str(self.viewpoint), self.display, f"rep{self.repetition}"]  # fmt: skip
+                 str(self.viewpoint), self.display, *name_parts(self.biomotion()),
+                 f"rep{self.repetition}"]  # fmt: skip
         stem = "_".join(re.sub(r"[^A-Za-z0-9.-]+", "-", p) for p in parts)
         return stem + suffix
 
@@ -132,10 +149,15 @@ class Design:
                 continue
             if src == "run" and (sty != f["style"][0] or spd != f["speed"][0]):
                 continue
-            for rep in range(self.repetitions):
-                key = f"{self.seed}|{src}|{sty}|{spd!r}|{scn}|{view}|{disp}|{rep}"
-                seed = int.from_bytes(hashlib.sha256(key.encode()).digest()[:4], "little")
-                out.append(Cell(src, sty, float(spd), scn, str(view), disp, rep, seed))
+            for bio in itertools.product(*(f[k] for k in BIOMOTION_FACTORS)):
+                levels = dict(zip(BIOMOTION_FACTORS, bio, strict=True))
+                extra = "".join(f"|{k}={v!r}" for k, v in levels.items()
+                                if v != BIOMOTION_FACTORS[k])  # fmt: skip
+                for rep in range(self.repetitions):
+                    key = f"{self.seed}|{src}|{sty}|{spd!r}|{scn}|{view}|{disp}|{rep}{extra}"
+                    seed = int.from_bytes(hashlib.sha256(key.encode()).digest()[:4], "little")
+                    out.append(Cell(src, sty, float(spd), scn, str(view), disp, rep, seed,
+                                    **levels))  # fmt: skip
         return out
 
 
@@ -209,6 +231,7 @@ def load_design(path: str | Path) -> Design:
         "antialias": render["antialias"] in ("msaa", "none"),
         "n_avatars": render["n_avatars"] >= 1,
         "format": render["format"] in ("mp4", "png"),
+        "body": render["body"] in ("smooth", "capsules"),
     }
     for key, ok in checks.items():
         if not ok:
@@ -218,8 +241,9 @@ def load_design(path: str | Path) -> Design:
     if not isinstance(fr, dict):
         _fail(path, "factors", "missing; it lists the levels of each factor")
     for key in fr:
-        if key not in FACTORS:
-            _fail(path, f"factors.{key}", f"unknown factor; factors are {', '.join(FACTORS)}")
+        if key not in FACTORS and key not in BIOMOTION_FACTORS:
+            _fail(path, f"factors.{key}", "unknown factor; factors are "
+                  f"{', '.join((*FACTORS, *BIOMOTION_FACTORS))}")  # fmt: skip
     factors = {
         "source": _list_of(path, fr, "source", str, SOURCES),
         "style": _list_of(path, fr, "style", str) if "style" in fr else ["walk"],
@@ -239,6 +263,7 @@ def load_design(path: str | Path) -> Design:
             )
     if any(s <= 0 for s in factors["speed"]):
         _fail(path, "factors.speed", "speed factors must be positive")
+    factors |= biomotion_levels(path, fr, factors["display"])
 
     tables = {t: raw.get(t, {}) for t in ("styles", "models", "scenarios")}
     for t, table in tables.items():

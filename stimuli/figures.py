@@ -198,8 +198,9 @@ def load_figures(spec: str | Path, joint_map: dict | None = None) -> Figures:
     Parameters
     ----------
     spec : str or path
-        ``run.npz`` (crowd run), ``*.bvh`` / DeepMimic ``*.txt`` (one motion), or
-        ``dataset:clip`` (e.g. ``deepmimic:humanoid3d_walk``).
+        ``run.npz`` (crowd run), ``*.bvh`` / DeepMimic ``*.txt`` (one motion),
+        ``*.bml`` (a Fourier walker of ``--fourier-out``), or ``dataset:clip`` (e.g.
+        ``deepmimic:humanoid3d_walk``).
         A motion file may also be ``*.amc`` (beside its ``*.asf``) or a Plug-in Gait
         ``*.c3d``.
     joint_map : dict, optional
@@ -210,6 +211,10 @@ def load_figures(spec: str | Path, joint_map: dict | None = None) -> Figures:
     path = Path(text)
     if path.suffix.lower() == ".npz":
         return Figures.from_run(path)
+    if path.suffix.lower() == ".bml":  # a Fourier walker (stimuli.fourier), one period
+        from stimuli.fourier import figures_of, read_fourier
+
+        return figures_of(read_fourier(path))
     if path.is_file():
         from synergy_core.io.datasets import load_motions
 

@@ -166,6 +166,15 @@ class Puppet:
     def n_bones(self) -> int:
         return len(self.bone_parent)
 
+    @property
+    def n_vertices(self) -> int:
+        """Vertices per avatar."""
+        return self.n_bones * len(self.template[0])
+
+    @property
+    def max_radius(self) -> float:
+        return float(self.radii.max())
+
     def faces(self, n_avatars: int) -> np.ndarray:
         """Triangle indices (n_avatars * B * Fc, 3) of the merged crowd mesh."""
         unit, _, faces = self.template

@@ -3,116 +3,36 @@
 The avatar renderer draws the whole crowd as ONE mesh primitive with per-vertex
 colours, so a frame costs one draw call (plus the floor) whatever the number of
 avatars, and the only per-frame Python work is one broadcast expression for all
-capsule vertices (``stimuli.puppet``) and one buffer upload.
+body vertices (the smooth skinned body of ``stimuli.skin`` or the capsules of
+``stimuli.puppet``) and one buffer upload. The scene around them (``stimuli.scene``):
+a checkerboard ground that moves with a treadmill's belt, and a scenario's columns,
+goals and corridors, one draw call each.
+
+Point-light frames are drawn in numpy: the walker's markers (or limited-lifetime dots
+on its limbs, ``stimuli.lifetime``) plus mask dots (``stimuli.masks``), all projected
+with the same camera. :func:`point_light_dots` gives those 3-D dots for any frames, so
+a live presentation draws the same dots each frame as the offline renderer.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from stimuli.camera import CameraRig, project
 from stimuli.figures import Figures
-from stimuli.pointlight import CONDITIONS, apply_condition, draw_dots, invert
+from stimuli.lifetime import LimitedLifetime
+from stimuli.look import BODIES, GROUNDS, LIGHT_DIRECTION, MODES, PALETTE, Look, RenderError
+from stimuli.masks import Mask
+from stimuli.pointlight import apply_condition, draw_dots, invert
 from stimuli.puppet import Puppet
-from synergy_core.errors import SynergyError
+from stimuli.scene import Layout, ground_mesh, layout_mesh
+from stimuli.skin import SkinError, SmoothBody
 
-MODES = ("avatar", "pointlight")
-
-#: Avatar colours (RGB 0..1), cycled over the avatars.
-PALETTE = (
-    (0.85, 0.33, 0.20),
-    (0.20, 0.47, 0.80),
-    (0.30, 0.70, 0.35),
-    (0.90, 0.70, 0.15),
-    (0.60, 0.35, 0.75),
-    (0.15, 0.70, 0.70),
-    (0.85, 0.45, 0.65),
-    (0.55, 0.55, 0.55),
-)
-#: Direction the key light shines in (world frame): from above, front-left.
-LIGHT_DIRECTION = np.array([-0.4, -1.0, -0.6])
-
-
-class RenderError(SynergyError, ValueError):
-    """Impossible render settings."""
-
-
-@dataclass(frozen=True)
-class Look:
-    """How figures look.
-
-    Parameters
-    ----------
-    mode : {"avatar", "pointlight"}
-    condition : str
-        Point-light condition (``stimuli.pointlight.CONDITIONS``); avatars accept
-        ``upright`` and ``inverted``.
-    dot_radius_px : float
-        Point-light dot radius, pixels.
-    markers : tuple of str, optional
-        Point-light markers to show, labels of
-        :func:`synergy_core.body.markers.point_light_set` (head, left_shoulder, ...);
-        default all 13.
-    colours : tuple of RGB tuples, optional
-        Avatar colours (0..1), cycled over avatars; default ``PALETTE``.
-    floor, shadows : bool
-        Draw a floor plane (y = 0) / directional-light shadows (avatar mode).
-    light_intensity : float
-        Directional light intensity (pyrender units).
-    ambient : float
-        Ambient light level, 0..1.
-    background : RGB tuple
-        Background colour of avatar scenes, 0..1 (point-light displays are black).
-    shading : {"lambert", "pbr"}
-        ``lambert``: the lean shader of ``stimuli/shaders`` (diffuse + ambient, one
-        bilinear shadow tap), several times cheaper per pixel on the CPU rasteriser;
-        ``pbr``: pyrender's physically based shader with 3x3 PCF shadows.
-    antialias : {"msaa", "none"}
-        ``msaa``: pyrender's 4x multisampled framebuffer (smooth edges; on the CPU
-        rasteriser it costs 2 to 3 times the frame time); ``none``: one sample per pixel.
-    supersample : int
-        Further anti-aliasing by rendering ``supersample`` times larger and averaging
-        blocks (works on every platform, OSMesa included).
-    segments : int
-        Subdivisions around each capsule.
-    """
-
-    mode: str = "avatar"
-    condition: str = "upright"
-    dot_radius_px: float = 3.0
-    markers: tuple[str, ...] | None = None
-    colours: tuple[tuple[float, float, float], ...] = PALETTE
-    floor: bool = True
-    shadows: bool = False
-    light_intensity: float = 3.0
-    ambient: float = 0.35
-    background: tuple[float, float, float] = (0.62, 0.66, 0.70)
-    shading: str = "lambert"
-    antialias: str = "msaa"
-    supersample: int = 1
-    segments: int = 12
-
-    def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise RenderError(f"mode must be one of {MODES}, got {self.mode!r}")
-        allowed = CONDITIONS if self.mode == "pointlight" else ("upright", "inverted")
-        if self.condition not in allowed:
-            raise RenderError(
-                f"condition {self.condition!r} is not available in {self.mode} mode; use {allowed}"
-            )
-        if self.shading not in ("lambert", "pbr"):
-            raise RenderError(f"shading must be 'lambert' or 'pbr', got {self.shading!r}")
-        if self.antialias not in ("msaa", "none"):
-            raise RenderError(f"antialias must be 'msaa' or 'none', got {self.antialias!r}")
-        if self.supersample < 1 or self.segments < 4 or self.segments % 2:
-            raise RenderError("supersample must be >= 1 and segments an even number >= 4")
-        if self.dot_radius_px <= 0 or not self.colours:
-            raise RenderError("dot_radius_px must be positive and colours non-empty")
-
+__all__ = ["BODIES", "GROUNDS", "LIGHT_DIRECTION", "MODES", "PALETTE", "AvatarRenderer", "Look",
+           "RenderError", "point_light_dots", "point_light_markers", "render_frames"]  # fmt: skip
 
 class AvatarRenderer:
     """Offscreen renderer of a crowd of puppets sharing one rig.
@@ -129,9 +49,11 @@ class AvatarRenderer:
     bounds : ndarray, shape (2, 3)
         Box (min, max corners, metres) that holds the figures in every frame; the floor
         spans it plus a margin, and the shadow camera is fitted to it.
+    layout : Layout, optional
+        Columns, goals and corridors to draw (``stimuli.scene``).
     """
 
-    def __init__(self, puppet, n_avatars, width, height, projection, look, bounds):
+    def __init__(self, puppet, n_avatars, width, height, projection, look, bounds, layout=None):
         from stimuli.backend import offscreen_renderer, pyrender_module
 
         pyrender = pyrender_module()
@@ -145,7 +67,7 @@ class AvatarRenderer:
         self._scene = pyrender.Scene(
             bg_color=[*look.background, 1.0], ambient_light=[look.ambient] * 3
         )
-        n_verts = n_avatars * puppet.n_bones * len(puppet.template[0])
+        n_verts = n_avatars * puppet.n_vertices
         colours = np.ones((n_avatars, n_verts // n_avatars, 4), np.float32)
         rgb = np.array([look.colours[i % len(look.colours)] for i in range(n_avatars)])
         colours[..., :3] = rgb[:, None, :]
@@ -167,8 +89,14 @@ class AvatarRenderer:
         # pyrender 0.1.45 computes mesh bounds with np.infty (gone in NumPy 2): give them.
         crowd._bounds = np.asarray(bounds, float)
         self._scene.add(crowd)
+        self._ground_nodes = []
         if look.floor:
-            self._scene.add(floor_mesh(pyrender, bounds))
+            floor = floor_mesh(pyrender, bounds) if look.ground == "plain" else ground_mesh(
+                pyrender, bounds, GRID_TILE_M)  # fmt: skip
+            self._ground_nodes.append((self._scene.add(floor), 2.0 * GRID_TILE_M))
+        things = None if layout is None else layout_mesh(pyrender, layout, look.colours)
+        if things is not None:
+            self._ground_nodes.append((self._scene.add(things), None))
         light_pose = np.eye(4)
         light_pose[:3, :3] = rotation_towards(LIGHT_DIRECTION)
         self._scene.add(pyrender.DirectionalLight(intensity=look.light_intensity), pose=light_pose)
@@ -179,7 +107,9 @@ class AvatarRenderer:
         if look.antialias == "none":
             single_sample_framebuffer(self._renderer, self._scene)
 
-    def render(self, positions: np.ndarray, camera_pose: np.ndarray) -> np.ndarray:
+    def render(
+        self, positions: np.ndarray, camera_pose: np.ndarray, belt: np.ndarray | None = None
+    ) -> np.ndarray:
         """One frame.
 
         Parameters
@@ -188,11 +118,18 @@ class AvatarRenderer:
             Joint positions of every avatar, metres.
         camera_pose : ndarray, shape (4, 4)
             Camera-to-world transform.
+        belt : ndarray, shape (3,), optional
+            Offset of the ground and what stands on it (treadmill), metres.
 
         Returns
         -------
         ndarray, shape (height, width, 3), uint8
         """
+        if belt is not None:
+            for node, period in self._ground_nodes:
+                pose = np.eye(4)
+                pose[:3, 3] = belt if period is None else np.mod(belt, period)
+                self._scene.set_pose(node, pose)
         verts, normals = self.puppet.vertices(positions)
         self._buffer[:, 0:3] = verts
         self._buffer[:, 3:6] = normals
@@ -233,6 +170,8 @@ class AvatarRenderer:
 
 
 SHADER_DIR = Path(__file__).parent / "shaders"
+#: Tile size of the checkerboard ground, metres.
+GRID_TILE_M = 1.0
 
 
 def use_lambert_shader(renderer) -> None:
@@ -379,6 +318,57 @@ def point_light_markers(figures: Figures, labels: tuple[str, ...] | None = None)
     return markers[:, :, keep]
 
 
+def point_light_dots(
+    figures: Figures,
+    look: Look,
+    seed: int = 0,
+    period_s: float | None = None,
+    frames: np.ndarray | None = None,
+) -> np.ndarray:
+    """World positions of every dot of a point-light display (walkers and mask).
+
+    The one implementation of the point-light content, used by :func:`render_frames`
+    and by live presentations (which project the dots with the same
+    :func:`stimuli.camera.project` and draw them with an ``ElementArrayStim``).
+
+    Parameters
+    ----------
+    figures : Figures
+    look : Look
+        ``markers``, ``condition``, ``lifetime_frames``/``n_dots``, ``mask``/``mask_dots``.
+    seed : int
+        Seed of scrambling, lifetimes and mask.
+    period_s : float, optional
+        Gait period for phase scrambling.
+    frames : ndarray of int, optional
+        Frames to return (default all).
+
+    Returns
+    -------
+    ndarray, shape (len(frames), K, 3)
+        Walker dots first (markers, or limited-lifetime dots, walker by walker), then
+        the mask's dots.
+    """
+    from synergy_core.body.markers import point_light_set
+
+    frames = np.arange(figures.n_frames) if frames is None else np.asarray(frames)
+    rng = np.random.default_rng(seed)
+    raw = point_light_markers(figures, look.markers)
+    markers = apply_condition(raw, look.condition, rng, figures.fps, period_s)
+    if look.lifetime_frames is None:
+        dots = markers[frames]
+    else:
+        labels = point_light_set(figures.skeleton()).labels
+        labels = tuple(m for m in labels if look.markers is None or m in look.markers)
+        life = LimitedLifetime(look.n_dots, look.lifetime_frames, seed)
+        dots = life.positions(markers[frames], labels, frames)
+    dots = dots.reshape(len(frames), -1, 3)
+    if look.mask is None:
+        return dots
+    mask = Mask(look.mask, look.mask_dots, seed, look.mask_scale)
+    return np.concatenate([dots, mask.positions(raw, figures.fps, frames)], axis=1)
+
+
 def render_frames(
     figures: Figures,
     rig: CameraRig,
@@ -387,6 +377,8 @@ def render_frames(
     look: Look,
     seed: int = 0,
     period_s: float | None = None,
+    layout: Layout | None = None,
+    belt: np.ndarray | None = None,
 ) -> Iterator[np.ndarray]:
     """Frames of a clip, one (height, width, 3) uint8 image per frame of ``figures``.
 
@@ -399,35 +391,48 @@ def render_frames(
     width, height : int
     look : Look
     seed : int
-        Seed of the random scrambling (point-light ``spatial`` and ``phase``).
+        Seed of the random scrambling (point-light ``spatial`` and ``phase``), of the
+        limited-lifetime dots and of the mask.
     period_s : float, optional
         Gait-cycle period for phase scrambling; estimated from the dots if omitted.
+    layout : Layout, optional
+        A scenario's columns, goals and corridors (avatar mode).
+    belt : ndarray, shape (F, 3), optional
+        Ground offset per frame of a treadmill (:func:`stimuli.placement.treadmill`).
     """
     if width < 16 or height < 16:
         raise RenderError(f"image size {width}x{height} is too small (at least 16x16)")
     poses = rig.poses(figures.positions, figures.fps, width, height)
     lens = rig.lens(figures.positions, figures.fps, width, height)
     if look.mode == "pointlight":
-        rng = np.random.default_rng(seed)
-        markers = apply_condition(
-            point_light_markers(figures, look.markers), look.condition, rng, figures.fps, period_s
-        )
-        pixels = project(markers, poses, lens, width, height)  # (F, N, M, 2)
+        dots = point_light_dots(figures, look, seed, period_s)
+        pixels = project(dots, poses, lens, width, height)
+        level = (look.dot_level,) * 3
         for f in range(figures.n_frames):
-            yield draw_dots(pixels[f].reshape(-1, 2), width, height, look.dot_radius_px)
+            yield draw_dots(pixels[f], width, height, look.dot_radius_px, level)
         return
     positions = invert(figures.positions) if look.condition == "inverted" else figures.positions
-    puppet = Puppet.from_rest(
-        figures.parents, figures.names, figures.positions[0, 0], look.segments
-    )
+    body = avatar_body(figures, look)
     with AvatarRenderer(
-        puppet,
+        body,
         figures.n_avatars,
         width,
         height,
         lens,
         look,
-        figure_bounds(positions, float(puppet.radii.max())),
+        figure_bounds(positions, body.max_radius),
+        layout,
     ) as renderer:
         for f in range(figures.n_frames):
-            yield renderer.render(positions[f], poses[f])
+            yield renderer.render(positions[f], poses[f], None if belt is None else belt[f])
+
+
+def avatar_body(figures: Figures, look: Look) -> SmoothBody | Puppet:
+    """The body mesh of ``look.body`` for the figures' rig (rest posture: first frame)."""
+    rest = figures.positions[0, 0]
+    if look.body == "capsules":
+        return Puppet.from_rest(figures.parents, figures.names, rest, look.segments)
+    try:
+        return SmoothBody.from_rest(figures.parents, figures.names, rest, look.segments)
+    except SkinError as err:
+        raise RenderError(f"{err}") from None
