@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from dataclasses import replace
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -115,3 +116,19 @@ def test_pipeline_data_stage_on_a_folder(own_folder, tmp_path, capsys):
     cycles = pd.read_csv(tmp_path / "cycles.csv")
     assert set(cycles["clip"]) == {"walk01", "walk02"} and len(cycles) > 10
     assert "licence" not in capsys.readouterr().out
+
+
+def test_a_z_up_export_is_turned_upright(walk_take, tmp_path):
+    from synergy_core.body.jointmap import to_y_up
+    from synergy_core.io.datasets import load_motions
+
+    take = walk_take.slice(0, 600)
+    z_up = to_y_up(take, "-z")  # turns the take's +y onto +z: a z-up file
+    np.testing.assert_allclose(z_up.positions()[..., 2], take.positions()[..., 1], atol=1e-9)
+    write_bvh(z_up, tmp_path / "zup.bvh")
+    (motion,) = load_motions(tmp_path / "zup.bvh").values()
+    assert motion.provenance["up"] == "z"
+    np.testing.assert_allclose(motion.positions(), take.positions(), atol=1e-6)
+    (given,) = load_motions(tmp_path / "zup.bvh", up="y").values()
+    assert given.provenance["up"] == "y"
+    assert np.ptp(given.positions()[..., 2]) > 1.0  # left standing along z

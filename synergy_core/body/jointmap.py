@@ -20,7 +20,11 @@ import tomllib
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from synergy_core.body.anatomy import CORE_ROLES, ROLES, name_roles, resolve, sample_frames
+from synergy_core.body.rig_geometry import RigGeometryError, geometry_roles
+from synergy_core.body.rotations import rotvec_to_matrix
 from synergy_core.errors import ConfigError
 
 
@@ -56,6 +60,49 @@ def load_joint_map(path: str | Path) -> dict[str, str]:
             raise ConfigError(f"--joint-map {path}: roles.{role}: must be a joint name string")
         out[role] = joint
     return out
+
+
+AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+
+
+def detect_up(motion) -> str:
+    """The world axis the rig stands along: ``"y"``, ``"z"``, ``"-z"``, ... (legs point the
+    other way, :func:`synergy_core.body.rig_geometry.geometry_roles`); ``"y"`` when the
+    geometry finds no legs."""
+    try:
+        up = geometry_roles(motion.skeleton, sample_frames(motion.positions()))["up"]
+    except RigGeometryError:
+        return "y"
+    k = int(np.argmax(np.abs(up)))
+    return ("" if up[k] > 0 else "-") + "xyz"[k]
+
+
+def to_y_up(motion, up: str = "auto"):
+    """The motion turned so that ``up`` becomes +y (the convention of :class:`Motion`).
+
+    Parameters
+    ----------
+    motion : Motion
+    up : {"auto", "x", "y", "z", "-x", "-y", "-z"}
+        The file's up axis; ``"auto"`` detects it (:func:`detect_up`). The rotation is
+        the smallest one taking ``up`` onto +y (half a turn about x for ``"-y"``);
+        ``provenance["up"]`` records the axis.
+    """
+    axis = detect_up(motion) if up == "auto" else up
+    if axis.lstrip("-") not in AXES:
+        raise ConfigError(f"up axis must be auto, x, y, z, -x, -y or -z, got {up!r}")
+    a = np.array(AXES[axis.lstrip("-")]) * (-1.0 if axis.startswith("-") else 1.0)
+    y = np.array(AXES["y"])
+    if axis == "y":
+        return replace(motion, provenance={**motion.provenance, "up": "y"})
+    R = np.diag([1.0, -1.0, -1.0]) if axis == "-y" else rotvec_to_matrix(
+        np.cross(a, y) * np.pi / 2)
+    off0 = motion.skeleton.offsets[0]
+    rot = motion.rotations.copy()
+    rot[:, 0] = R @ rot[:, 0]
+    root = (motion.root_positions + off0) @ R.T - off0
+    return replace(motion, rotations=rot, root_positions=root,
+                   provenance={**motion.provenance, "up": axis})
 
 
 def attach_roles(motion, overrides: dict[str, str] | None = None):

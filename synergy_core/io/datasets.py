@@ -292,12 +292,14 @@ def clip_names(folder: Path, files: list[Path]) -> dict[str, Path]:
     return names
 
 
-def load_motions(source: str | Path, joint_map: dict | None = None) -> dict:
+def load_motions(source: str | Path, joint_map: dict | None = None, up: str = "auto") -> dict:
     """Motions of a dataset name, a file or a folder, each with its joint map attached.
 
     C3D files with the Plug-in Gait marker set become joint-centre motions
     (:func:`synergy_core.io.plugingait.markers_to_motion`); other marker files are left
-    out. Every motion's skeleton gets its resolved joint map
+    out. A motion standing along another axis than +y (a z-up export) is turned upright
+    (:func:`synergy_core.body.jointmap.to_y_up`, ``up`` detected or given). Every motion's
+    skeleton gets its resolved joint map
     (:func:`synergy_core.body.jointmap.attach_roles`: names, then geometry, then
     ``joint_map``).
 
@@ -306,6 +308,8 @@ def load_motions(source: str | Path, joint_map: dict | None = None) -> dict:
     source : str or path
     joint_map : dict, optional
         Role -> joint name overrides.
+    up : {"auto", "x", "y", "z", "-x", "-y", "-z"}
+        The files' up axis.
 
     Returns
     -------
@@ -317,7 +321,7 @@ def load_motions(source: str | Path, joint_map: dict | None = None) -> dict:
     DataFormatError
         When the source holds no motion.
     """
-    from synergy_core.body.jointmap import attach_all
+    from synergy_core.body.jointmap import attach_all, to_y_up
     from synergy_core.body.markers import Markers
     from synergy_core.io.plugingait import is_plug_in_gait, markers_to_motion
 
@@ -327,7 +331,7 @@ def load_motions(source: str | Path, joint_map: dict | None = None) -> dict:
             if not is_plug_in_gait(clip.labels):
                 continue
             clip = markers_to_motion(clip)
-        out[name] = clip
+        out[name] = to_y_up(clip, up)
     if not out:
         raise DataFormatError(
             f"{source}: no motion (marker files need the Plug-in Gait marker set)"
