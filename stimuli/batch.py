@@ -2,35 +2,46 @@
 
 Every cell of the design (``stimuli.design``) is rendered to one file in ``DIR``;
 ``DIR/manifest.csv`` holds one row per finished file (path, sha256, frames, fps,
-duration_s, seed and one column per factor). The manifest is rewritten atomically
-after each finished file, and each file is written under a temporary name and
-renamed when complete, so an interrupted batch (killed, crashed, Ctrl-C) resumes by
-rendering only the cells whose file is not in the manifest with its checksum.
-Cells run in this process (``jobs=1``), in parallel processes, or on a Dask cluster.
+duration_s, seed, one column per factor, and ``spec_sha256``, the hash of everything
+the file depends on: :mod:`stimuli.cellid`). Each file is written under a temporary
+name, checked (:mod:`stimuli.outputs`), renamed by this process and listed at once
+(the manifest is rewritten atomically after each file), so a file under a final name
+is always complete and listed. An interrupted batch (killed, crashed, Ctrl-C, SIGTERM)
+resumes by rendering only the cells whose file is not in the manifest with both its
+checksum and its specification hash. One batch at a time writes into a folder
+(:mod:`stimuli.batchlock`). Cells run in this process (``jobs=1``), in parallel
+processes that stop within seconds when interrupted (:mod:`stimuli.workers`), or on a
+Dask cluster.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
-import multiprocessing
 import os
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from stimuli.batchlock import batch_lock
 from stimuli.biofactors import BIOMOTION_FACTORS, apply_cell
 from stimuli.camera import CameraRig, Projection
+from stimuli.cellid import check_collisions, spec_sha256
 from stimuli.design import DISPLAYS, FACTORS, Cell, Design
 from stimuli.figures import Figures, load_figures
+from stimuli.outputs import discard, os_error, publish
 from stimuli.render import Look, render_frames
-from stimuli.video import FILE_MODE, sha256_of, write_video
+from stimuli.video import FILE_MODE, sha256_of, write_video_temp
+from stimuli.workers import WorkerPool
 from synergy_core.atomic import atomic_path
+from synergy_core.cli import sigterm_as_interrupt
 from synergy_core.errors import SynergyError
 
 MANIFEST = "manifest.csv"
 COLUMNS = ("path", "sha256", "frames", "fps", "duration_s", "seed", *FACTORS, "repetition",
-           *BIOMOTION_FACTORS)  # fmt: skip
+           *BIOMOTION_FACTORS, "spec_sha256")  # fmt: skip
+#: Key of a worker's row naming its checked, not yet renamed file (not a manifest column).
+TEMPORARY = "temporary"
 #: Largest integration step of the online generator, seconds (frames are sub-stepped).
 MAX_ONLINE_DT = 1.0 / 120.0
 
@@ -126,8 +137,12 @@ def cell_figures(design: Design, cell: Cell) -> Figures:
     return _reconstruction(model, cell.style, cell.speed, fps, n_frames)
 
 
-def render_cell(design: Design, cell: Cell, out_dir: str | Path) -> dict:
-    """Render one cell to its file in ``out_dir``; return its manifest row."""
+def render_cell(design: Design, cell: Cell, out_dir: str | Path, rename: bool = True) -> dict:
+    """Render one cell to its file in ``out_dir``; return its manifest row.
+
+    With ``rename=False`` the checked file stays under its temporary name, given in the
+    row under :data:`TEMPORARY`, for the batch's own process to rename and list.
+    """
     r = design.render
     mode, condition = DISPLAYS[cell.display]
     look = Look(
@@ -150,8 +165,8 @@ def render_cell(design: Design, cell: Cell, out_dir: str | Path) -> dict:
     name = cell.filename(design.suffix)
     figures, look, rig, extra = apply_cell(design, cell, figures, look, rig, Path(out_dir) / name)
     frames = render_frames(figures, rig, r["width"], r["height"], look, seed=cell.seed, **extra)
-    info = write_video(frames, Path(out_dir) / name, figures.fps)
-    return {
+    info = write_video_temp(frames, Path(out_dir) / name, figures.fps)
+    row = {
         "path": name,
         "sha256": info.sha256,
         "frames": info.frames,
@@ -159,7 +174,21 @@ def render_cell(design: Design, cell: Cell, out_dir: str | Path) -> dict:
         "duration_s": info.duration_s,
         "seed": cell.seed,
         **cell.factors(),
+        TEMPORARY: str(info.path),
     }
+    if rename:
+        _publish(Path(out_dir), row)
+    return row
+
+
+def _publish(out_dir: Path, row: dict) -> None:
+    """Rename a worker's checked temporary to the row's final name."""
+    tmp = Path(row.pop(TEMPORARY))
+    try:
+        publish(tmp, out_dir / row["path"], 0o755 if tmp.is_dir() else FILE_MODE)
+    except BaseException:
+        discard(tmp)
+        raise
 
 
 def _is_number(text: str) -> bool:
@@ -178,8 +207,10 @@ def read_manifest(out_dir: Path) -> pd.DataFrame:
     path = out_dir / MANIFEST
     if not path.exists():
         return pd.DataFrame(columns=list(COLUMNS))
-    table = pd.read_csv(path, dtype={"path": str, "sha256": str, "viewpoint": str})
-    missing = [c for c in COLUMNS if c not in table.columns]
+    table = pd.read_csv(
+        path, dtype={"path": str, "sha256": str, "viewpoint": str, "spec_sha256": str}
+    )
+    missing = [c for c in COLUMNS if c not in table.columns and c != "spec_sha256"]
     if missing:
         raise BatchError(f"{path}: not a stimulus manifest (no column {', '.join(missing)})")
     return table
@@ -188,21 +219,33 @@ def read_manifest(out_dir: Path) -> pd.DataFrame:
 def write_manifest(out_dir: Path, rows: list[dict]) -> Path:
     """Write ``manifest.csv`` atomically, rows in the given order."""
     path = out_dir / MANIFEST
-    with atomic_path(path) as tmp:
-        pd.DataFrame(rows, columns=list(COLUMNS)).to_csv(tmp, index=False)
-        os.chmod(tmp, FILE_MODE)
+    try:
+        with atomic_path(path) as tmp:
+            pd.DataFrame(rows, columns=list(COLUMNS)).to_csv(tmp, index=False)
+            os.chmod(tmp, FILE_MODE)
+    except OSError as err:
+        raise os_error(err, path) from None
     return path
 
 
-def finished_rows(out_dir: Path, cells: list[Cell], suffix: str) -> dict[str, dict]:
-    """Manifest rows of cells whose file exists with the recorded checksum, by file name."""
-    table = read_manifest(out_dir)
-    wanted = {c.filename(suffix) for c in cells}
+def finished_rows(out_dir: Path, specs: dict[str, str]) -> dict[str, dict]:
+    """Manifest rows still valid, by file name.
+
+    A row is kept if its file is a cell of ``specs`` (file name -> specification hash,
+    :func:`stimuli.cellid.spec_sha256`) with the same specification hash, and the file
+    exists with the recorded SHA-256.
+    """
+    table = read_manifest(out_dir) if (out_dir / MANIFEST).exists() else None
     done = {}
-    for row in table.to_dict("records"):
+    for row in [] if table is None else table.to_dict("records"):
         name = row["path"]
         target = out_dir / name
-        if name in wanted and target.exists() and sha256_of(target) == row["sha256"]:
+        if (
+            name in specs
+            and row.get("spec_sha256") == specs[name]
+            and target.exists()
+            and sha256_of(target) == row["sha256"]
+        ):
             done[name] = row
     return done
 
@@ -253,37 +296,47 @@ def run_batch(
     from tqdm import tqdm
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise os_error(err, out) from None
+    check_collisions(design)
     cells = design.cells()
     suffix = design.suffix
-    done = finished_rows(out, cells, suffix)
-    pending = [c for c in cells if c.filename(suffix) not in done]
-    _remove_stale_temporaries(out, pending, suffix)
-    order = {c.filename(suffix): i for i, c in enumerate(cells)}
+    specs = {c.filename(suffix): spec_sha256(design, c) for c in cells}
+    order = {name: i for i, name in enumerate(specs)}
+    with batch_lock(out), sigterm_as_interrupt():
+        done = finished_rows(out, specs)
+        pending = [c for c in cells if c.filename(suffix) not in done]
+        _remove_stale_temporaries(out, pending, suffix)
+        failures: list[str] = []
 
-    def record(row: dict) -> None:
-        done[row["path"]] = row
-        write_manifest(out, sorted(done.values(), key=lambda r: order[r["path"]]))
+        def record(cell: Cell, row: dict | BaseException) -> None:
+            if isinstance(row, BaseException):
+                failures.append(f"{cell.filename(suffix)}: {type(row).__name__}: {row}")
+            else:
+                if TEMPORARY in row:
+                    _publish(out, row)
+                done[row["path"]] = row | {"spec_sha256": specs[row["path"]]}
+                write_manifest(out, sorted(done.values(), key=lambda r: order[r["path"]]))
+            bar.update()
 
-    failures: list[str] = []
-    bar = tqdm(total=len(cells), initial=len(cells) - len(pending), unit="file",
-               desc=design.name, disable=not progress)  # fmt: skip
-    try:
-        if not pending:
-            write_manifest(out, sorted(done.values(), key=lambda r: order[r["path"]]))
-        elif scheduler is None and jobs <= 1:
-            for cell in pending:
-                record(render_cell(design, cell, out))
-                bar.update()
-        else:
-            for cell, result in _parallel(design, pending, out, jobs, scheduler):
-                if isinstance(result, BaseException):
-                    failures.append(f"{cell.filename(suffix)}: {type(result).__name__}: {result}")
-                else:
-                    record(result)
-                bar.update()
-    finally:
-        bar.close()
+        bar = tqdm(total=len(cells), initial=len(cells) - len(pending), unit="file",
+                   desc=design.name, disable=not progress)  # fmt: skip
+        try:
+            if not pending:
+                write_manifest(out, sorted(done.values(), key=lambda r: order[r["path"]]))
+            elif scheduler is not None:
+                _run_dask(design, pending, out, scheduler, record)
+            elif jobs > 1:
+                _run_processes(design, pending, out, jobs, record)
+            else:
+                for cell in pending:
+                    record(cell, render_cell(design, cell, out))
+        finally:
+            bar.close()
+            left = [c for c in pending if c.filename(suffix) not in done]
+            _remove_stale_temporaries(out, left, suffix)
     if failures:
         raise BatchError(
             f"{len(failures)} of {len(pending)} cells failed (finished files are in the "
@@ -292,28 +345,47 @@ def run_batch(
     return out / MANIFEST
 
 
-def _parallel(design: Design, cells: list[Cell], out: Path, jobs: int, scheduler: str | None):
-    """Yield (cell, manifest row or exception) as cells finish, in processes or on Dask."""
-    if scheduler is not None:
-        from synergy_core.errors import require
-
-        distributed = require("distributed", "distributed", "Running a batch on a Dask cluster")
-        with distributed.Client(scheduler) as client:
-            futures = {
-                client.submit(render_cell, design, c, str(out), pure=False): c for c in cells
-            }
-            yield from _as_finished(futures, distributed.as_completed)
-        return
-    ctx = multiprocessing.get_context("spawn")  # no OpenGL state is inherited by fork
-    with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-        futures = {pool.submit(render_cell, design, c, str(out)): c for c in cells}
-        yield from _as_finished(futures, cf.as_completed)
+def _outcome(fut) -> dict | BaseException:
+    """A finished future's row, or its exception (reported per cell; the batch goes on)."""
+    err = fut.exception()
+    return fut.result() if err is None else err
 
 
-def _as_finished(futures: dict, as_completed):
-    """(cell, result or exception) per future, in the order they finish."""
-    for fut in as_completed(futures):
+def _run_processes(design: Design, cells: list[Cell], out: Path, jobs: int, record) -> None:
+    """Render ``cells`` in ``jobs`` worker processes, calling ``record(cell, row or error)``.
+
+    On an interruption (Ctrl-C, SIGTERM, an error while recording) the workers are
+    stopped within seconds (:class:`stimuli.workers.WorkerPool`), cells already
+    rendered and checked are still renamed and listed, and the interruption goes on.
+    """
+    with WorkerPool(jobs) as pool:
+        futures = {pool.submit(render_cell, design, c, str(out), False): c for c in cells}
+        recorded = set()
         try:
-            yield futures[fut], fut.result()
-        except Exception as err:  # reported per cell, the batch goes on
-            yield futures[fut], err
+            for fut in cf.as_completed(futures):
+                recorded.add(fut)
+                record(futures[fut], _outcome(fut))
+        except BaseException:
+            pool.stop()
+            for fut, cell in futures.items():
+                if fut not in recorded and fut.done() and not fut.cancelled():
+                    if fut.exception() is None:
+                        record(cell, fut.result())
+            raise
+
+
+def _run_dask(design: Design, cells: list[Cell], out: Path, scheduler: str, record) -> None:
+    """Render ``cells`` as tasks on a Dask cluster, calling ``record(cell, row or error)``."""
+    from synergy_core.errors import require
+
+    distributed = require("distributed", "distributed", "Running a batch on a Dask cluster")
+    with distributed.Client(scheduler) as client:
+        futures = {
+            client.submit(render_cell, design, c, str(out), False, pure=False): c for c in cells
+        }
+        try:
+            for fut in distributed.as_completed(futures):
+                record(futures[fut], _outcome(fut))
+        except BaseException:
+            client.cancel(list(futures))
+            raise

@@ -51,6 +51,7 @@ from pathlib import Path
 
 from stimuli.biofactors import BIOMOTION_FACTORS, biomotion_levels, name_parts
 from stimuli.camera import VIEWPOINTS
+from stimuli.limits import check_factor_numbers, check_render_numbers
 from synergy_core.errors import ConfigError
 
 SOURCES = ("original", "offline", "online", "pca", "run")
@@ -219,6 +220,7 @@ def load_design(path: str | Path) -> Design:
         if not ok or (isinstance(value, bool) and not isinstance(default, bool)):
             _fail(path, f"render.{key}", f"must be {type(default).__name__}, got {value!r}")
         render[key] = float(value) if isinstance(default, float) else value
+    check_render_numbers(path, render)
     checks = {
         "width": render["width"] >= 16 and render["width"] % 2 == 0,
         "height": render["height"] >= 16 and render["height"] % 2 == 0,
@@ -261,6 +263,7 @@ def load_design(path: str | Path) -> Design:
             _fail(
                 path, "factors.viewpoint", f"unknown viewpoint {v!r}; use {', '.join(VIEWPOINTS)}"
             )
+    check_factor_numbers(path, factors["speed"], factors["viewpoint"])
     if any(s <= 0 for s in factors["speed"]):
         _fail(path, "factors.speed", "speed factors must be positive")
     factors |= biomotion_levels(path, fr, factors["display"])
@@ -298,4 +301,7 @@ def load_design(path: str | Path) -> Design:
     design = Design(path, name, seed, reps, render, factors, tables["styles"], models, scenarios)
     if not design.cells():
         _fail(path, "factors", "the factors cross into no cell")
+    from stimuli.cellid import check_collisions
+
+    check_collisions(design)
     return design
