@@ -1,17 +1,30 @@
-"""Learning synergies: anechoic demixing and its PCA / ICA baselines (DESIGN.md 2)."""
+"""Learning synergies: anechoic demixing and its PCA / ICA baselines (DESIGN.md 2).
 
-from synergy_core.demixing.anechoic import AnechoicDemixing
-from synergy_core.demixing.base import RowFit
-from synergy_core.demixing.baselines import ICADemixing, PCADemixing
-from synergy_core.demixing.quality import explained_variance, quality
-from synergy_core.demixing.validation import DemixingInputError
+The estimators are imported on first use (PEP 562): they stand on scikit-learn.
+"""
 
-__all__ = [
-    "AnechoicDemixing",
-    "DemixingInputError",
-    "ICADemixing",
-    "PCADemixing",
-    "RowFit",
-    "explained_variance",
-    "quality",
-]
+from importlib import import_module
+
+_LAZY = {
+    "AnechoicDemixing": "synergy_core.demixing.anechoic",
+    "DemixingInputError": "synergy_core.demixing.validation",
+    "ICADemixing": "synergy_core.demixing.baselines",
+    "PCADemixing": "synergy_core.demixing.baselines",
+    "RowFit": "synergy_core.demixing.base",
+    "explained_variance": "synergy_core.demixing.quality",
+    "quality": "synergy_core.demixing.quality",
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'synergy_core.demixing' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
