@@ -33,6 +33,7 @@ from synergy_core.body.motion import Motion
 from synergy_core.body.rotations import axis_angle_matrix, quat_to_matrix
 from synergy_core.body.skeleton import Skeleton
 from synergy_core.errors import DataFormatError
+from synergy_core.io.plausible import check_positions
 
 # name, parent, offset (m), end site
 _JOINTS: list[tuple[str, str | None, tuple[float, float, float], bool]] = [
@@ -134,6 +135,8 @@ def read_deepmimic(path: str | Path, name: str | None = None) -> Motion:
     if np.any(durations <= 0):
         raise DataFormatError(f"{path}: frame {int(np.argmax(durations <= 0))} has duration <= 0")
     fps = 1.0 / float(np.median(durations))
+    if not 0.1 <= fps <= 1e4:
+        raise DataFormatError(f"{path}: frame duration {1 / fps:g} s: expected 1e-4 to 10 s")
     if abs(fps - round(fps)) < 0.01:  # durations are written with 6 digits: 0.016666 is 60 fps
         fps = float(round(fps))
 
@@ -153,7 +156,7 @@ def read_deepmimic(path: str | Path, name: str | None = None) -> Motion:
     return Motion(
         skeleton=skel,
         fps=fps,
-        root_positions=data[:, 1:4].copy(),
+        root_positions=check_positions(str(path), data[:, 1:4].copy(), fps, "the root"),
         rotations=rot,
         name=name or path.stem,
         provenance={
