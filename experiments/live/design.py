@@ -38,6 +38,8 @@ import math
 from functools import cache
 from pathlib import Path
 
+import numpy as np
+
 from synergy_core import SynergyError
 
 KINDS = ("walker", "crowd")
@@ -157,7 +159,7 @@ def _recorded(spec: str):
 
 
 def live_stimulus(live: dict, condition: dict, intensity: float | None = None,
-                  target_side: str | None = None):  # fmt: skip
+                  target_side: str | None = None, seed: int = 0):  # fmt: skip
     """The TrialStimulus of one trial.
 
     Parameters
@@ -170,6 +172,8 @@ def live_stimulus(live: dict, condition: dict, intensity: float | None = None,
         The staircase's level of the live parameter.
     target_side : {"left", "right"}, optional
         Side of the recorded walker in a two-alternative trial.
+    seed : int
+        The trial's seed: the walkers' starting phase, the crowd's starting phases.
     """
     from experiments.live.stimulus import Field, LiveCrowdStimulus, LiveWalkerStimulus
 
@@ -183,7 +187,7 @@ def live_stimulus(live: dict, condition: dict, intensity: float | None = None,
     if live["kind"] == "crowd":
         level = condition.get("coupling")
         k_over_bound = None if level is None else float(live["coupling_levels"][str(level)])
-        return LiveCrowdStimulus(live["scenario"], k_over_bound=k_over_bound,
+        return LiveCrowdStimulus(live["scenario"], k_over_bound=k_over_bound, seed=seed,
                                  fields=(Field(**view),), **common)  # fmt: skip
     parameter = live["parameter"]
     value = intensity if intensity is not None else condition.get(parameter, live[parameter])
@@ -198,8 +202,9 @@ def live_stimulus(live: dict, condition: dict, intensity: float | None = None,
         fields = (Field((0,), (-x, 0.0), **view), Field((1,), (x, 0.0), **view))
     noise = synth["noise_sd"]
     recorded = _recorded(live["model"]) if min(eta) < 1 else None
+    phase = float(np.random.default_rng(seed).uniform()) * np.ones(len(eta))  # same for both
     return LiveWalkerStimulus(_model(live["model"]), live["style"], eta=eta, noise_sd=noise,
                               noise_avatars=[i for i, e in enumerate(eta) if e > 0],
-                              recorded=recorded,
+                              recorded=recorded, phase=phase, seed=seed,
                               spacing_m=0.0, in_place=live["in_place"], fields=fields,
                               **common)  # fmt: skip

@@ -365,26 +365,29 @@ class LiveCrowdStimulus(LiveStimulus):
         Coupling gain, 1/s; default the scenario's.
     k_over_bound : float, optional
         Coupling gain as a multiple of the contraction bound (DESIGN.md 6) instead.
+    seed : int, optional
+        Scenario seed of this trial (starting phases); default the scenario's.
     **kwargs
         As :class:`LiveStimulus`.
     """
 
     def __init__(self, scenario, k: float | None = None, k_over_bound: float | None = None,
-                 **kwargs):  # fmt: skip
+                 seed: int | None = None, **kwargs):  # fmt: skip
         super().__init__(**kwargs)
         if k is not None and k_over_bound is not None:
             raise LiveError("give the coupling as k or as k_over_bound, not both")
         self.scenario, self.k, self.k_over_bound = scenario, k, k_over_bound
+        self.seed = seed
         self.bound_k: float | None = None
 
     def build(self, step_s: float) -> CrowdSynthesis:
-        synthesis = CrowdSynthesis(self.scenario, step_s, self.k)
+        synthesis = CrowdSynthesis(self.scenario, step_s, self.k, self.seed)
         if synthesis.scenario.coupling is None:
             return synthesis  # uncoupled: no gain, no bound
         self.bound_k = synthesis.contraction_bound()
         if self.k_over_bound is not None:
             self.k = self.k_over_bound * self.bound_k
-            synthesis = CrowdSynthesis(self.scenario, step_s, self.k)
+            synthesis = CrowdSynthesis(self.scenario, step_s, self.k, self.seed)
         self.k = synthesis.scenario.coupling["k"]
         return synthesis
 

@@ -305,8 +305,8 @@ class WalkerSynthesis:
 
 
 @lru_cache(maxsize=16)
-def _built_crowd(scenario, step_s: float, k: float | None):
-    """The scenario (with ``fps = 1 / step_s`` and gain ``k``) and its crowd at time 0.
+def _built_crowd(scenario, step_s: float, k: float | None, seed: int | None):
+    """The scenario (``fps = 1 / step_s``, gain ``k``, ``seed``) and its crowd at time 0.
 
     Cached per process: building a generator crowd fits the synergy mapping (seconds),
     too slow between two trials; each trial takes a copy.
@@ -317,6 +317,8 @@ def _built_crowd(scenario, step_s: float, k: float | None):
     if sc.body == "none":
         raise LiveError(f"{sc.source}: body = 'none' has no joints to show")
     changes = {"fps": 1.0 / step_s, "record_fps": 1.0 / step_s}
+    if seed is not None:  # the random starting phases and jitter
+        changes["seed"] = int(seed)
     if k is not None:
         c = sc.coupling
         if c is None:
@@ -341,14 +343,17 @@ class CrowdSynthesis:
         Integration step, seconds (replaces the scenario's ``fps``).
     k : float, optional
         Coupling gain between the avatars, 1/s (replaces the scenario's ``[coupling] k``).
+    seed : int, optional
+        Replaces the scenario's seed (random starting phases, jitter).
     """
 
-    def __init__(self, scenario, step_s: float, k: float | None = None):
+    def __init__(self, scenario, step_s: float, k: float | None = None,
+                 seed: int | None = None):  # fmt: skip
         self.step_s = float(step_s)
         if isinstance(scenario, str | Path):
-            self.scenario, pristine = _built_crowd(str(scenario), self.step_s, k)
+            self.scenario, pristine = _built_crowd(str(scenario), self.step_s, k, seed)
         else:  # a loaded Scenario (not hashable): built for this trial only
-            self.scenario, pristine = _built_crowd.__wrapped__(scenario, self.step_s, k)
+            self.scenario, pristine = _built_crowd.__wrapped__(scenario, self.step_s, k, seed)
         self.crowd = copy.deepcopy(pristine)  # every trial starts from the same state
         self.positions = self._joints()
 
