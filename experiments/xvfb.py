@@ -52,6 +52,7 @@ def virtual_display(screen: str = SCREEN, persistent: bool = False,
         pass_fds=(write,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )
     os.close(write)
+    _realtime(proc.pid)
     try:
         import select
 
@@ -72,6 +73,16 @@ def virtual_display(screen: str = SCREEN, persistent: bool = False,
     finally:
         os.close(read)
         _stop(proc, display if "display" in locals() else None, persistent)
+
+
+def _realtime(pid: int) -> None:
+    """Give the server the round-robin real-time priority the session takes itself
+    (``psychopy.core.rush``), where permitted: each flip waits for the server."""
+    policy = os.SCHED_RR
+    try:
+        os.sched_setscheduler(pid, policy, os.sched_param(os.sched_get_priority_min(policy)))
+    except PermissionError:
+        pass  # an ordinary user: the server keeps its normal priority
 
 
 def _stop(proc: subprocess.Popen, display: str | None, persistent: bool) -> None:

@@ -90,8 +90,8 @@ def test_stall_is_detected_and_the_video_resumes_at_the_frame_for_its_time(probe
     assert stall["stats"]["n_dropped"] >= 2
     frames = stall["frames"]  # trial, frame, flip_s, interval_ms, dropped, content_time_s, phase
     onset = frames[0][2]
-    late = next(i for i, f in enumerate(frames) if f[4] > 0)
-    assert frames[late][3] > 50.0  # the stalled flip
+    late = next(i for i, f in enumerate(frames) if f[3] is not None and f[3] > 50.0)
+    assert late == 10 and frames[late][4] >= 2  # the stalled flip missed >= 2 refreshes
     after = frames[late + 1]
     k_before, k_after = round(frames[late][5] / D), round(after[5] / D)
     assert k_after - k_before >= 3  # content skipped the missed refreshes
