@@ -1,8 +1,10 @@
 """Main-job stage ``95-analysis``: analyse the simulated session of stage ``90-experiment``.
 
-The experiment stage leaves its session folder in ``ctx.results["experiment"]`` (a path,
-or a dict with ``out`` or ``sessions``); without it the stage looks under
-``ctx.out / "experiment"``. Writes ``ctx.out / "analysis"`` and prints the report's path.
+The experiment stage leaves the session it ran in ``ctx.results["experiment"]``
+(``{"trials": TSV, "folder": DIR}``); this stage analyses that session (earlier runs of
+the main job add further sessions to the folder, possibly of an edited design). Without
+it the stage analyses ``ctx.out / "experiment"``. Writes ``ctx.out / "analysis"`` and
+prints the report's path.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ def session_folder(ctx) -> Path:
     """Where stage 90 wrote its sessions."""
     found = ctx.results.get("experiment")
     if isinstance(found, dict):
-        found = found.get("sessions") or found.get("out")
+        found = found.get("trials") or found.get("folder")
     folder = Path(found) if found is not None else Path(ctx.out) / "experiment"
     if not folder.exists():
         raise AnalysisError(

@@ -60,7 +60,8 @@ def summarise(rows: pd.DataFrame, n_boot: int = 2000, seed: int = 0) -> pd.DataF
     """Per-condition mean rating with a 95 % bootstrap interval over participants.
 
     The interval is the BCa bootstrap (scipy.stats.bootstrap) of the mean of the
-    participants' condition means, so it reflects between-participant variation.
+    participants' condition means, so it reflects between-participant variation; with
+    a single participant it is the bootstrap over that participant's trials.
 
     Returns
     -------
@@ -72,6 +73,9 @@ def summarise(rows: pd.DataFrame, n_boot: int = 2000, seed: int = 0) -> pd.DataF
     rng = np.random.default_rng(seed)
     for cond, group in rows.groupby("condition", observed=True, sort=True):
         per = group.groupby("participant", observed=True)["rating"].mean().to_numpy()
+        n_participants = len(per)
+        if n_participants < 2:
+            per = group["rating"].to_numpy(dtype=float)
         if len(per) >= 2 and np.ptp(per) > 0:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -81,7 +85,7 @@ def summarise(rows: pd.DataFrame, n_boot: int = 2000, seed: int = 0) -> pd.DataF
         else:
             lo = hi = float(per.mean()) if len(per) and np.ptp(per) == 0 else float("nan")
         out.append({"condition": str(cond), "n": len(group), "mean": group["rating"].mean(),
-                    "ci_low": lo, "ci_high": hi, "n_participants": len(per)})
+                    "ci_low": lo, "ci_high": hi, "n_participants": n_participants})
     return pd.DataFrame(out)
 
 
@@ -103,14 +107,35 @@ def mixed_model(rows: pd.DataFrame, reference: str | None = None):
                        participant=rows["participant"].astype(str),
                        stimulus=rows["stimulus"].astype(str))
     formula = f"rating ~ C(condition, Treatment({ref!r}))"
-    vc = {"participant": "0 + C(participant)"}
-    if data["stimulus"].nunique() > 1:
-        vc["stimulus"] = "0 + C(stimulus)"
+    # a random effect is identifiable (apart from the residual) with >= 2 levels and
+    # more rows than levels
+    vc = {name: f"0 + C({name})" for name in ("participant", "stimulus")
+          if 1 < data[name].nunique() < len(data)}
+    if not vc:
+        raise AnalysisError(
+            "no random effect is identifiable (one participant, each stimulus rated once)"
+        )
     model = smf.mixedlm(formula, data, groups=np.ones(len(data)), re_formula="0",
                         vc_formula=vc)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return model.fit(reml=True)
+        try:
+            return model.fit(reml=True)
+        except np.linalg.LinAlgError:
+            raise AnalysisError(
+                f"the mixed model is singular ({', '.join(vc)} random effects on "
+                f"{len(data)} ratings)"
+            ) from None
+
+
+def fixed_model(rows: pd.DataFrame, reference: str | None = None):
+    """Ordinary least squares ``rating ~ C(condition)`` (statsmodels), for data in which
+    no random effect is identifiable (a single session rating each stimulus once)."""
+    import statsmodels.formula.api as smf
+
+    ref = reference if reference is not None else str(rows["condition"].cat.categories[0])
+    data = rows.assign(condition=rows["condition"].astype(str))
+    return smf.ols(f"rating ~ C(condition, Treatment({ref!r}))", data).fit()
 
 
 def _term(name: str) -> str:
@@ -121,15 +146,20 @@ def _term(name: str) -> str:
 
 
 def mixed_table(result) -> pd.DataFrame:
-    """Fixed effects (Wald intervals) and variance components of :func:`mixed_model`."""
-    fe = result.fe_params.index
+    """Fixed effects (Wald intervals) and variance components of :func:`mixed_model`
+    (or the coefficients of :func:`fixed_model`, ``model = "ols"``)."""
+    ols = not hasattr(result, "fe_params")
+    fe = result.params.index if ols else result.fe_params.index
     ci = result.conf_int().loc[fe]
+    name = "ols" if ols else "lmm"
     rows = [
-        {"model": "lmm", "term": _term(t), "estimate": result.fe_params[t],
+        {"model": name, "term": _term(t), "estimate": result.params[t],
          "se": result.bse[t], "ci_low": ci.loc[t, 0], "ci_high": ci.loc[t, 1],
          "p": result.pvalues[t]}
         for t in fe
     ]
+    if ols:
+        return pd.DataFrame(rows, columns=MODEL_COLUMNS)
     names = result.model.exog_vc.names
     for name, var in zip(names, np.atleast_1d(result.vcomp), strict=True):
         rows.append({"model": "lmm", "term": f"var({name})", "estimate": float(var)})

@@ -88,20 +88,32 @@ def analyse(
         rows = ratings.rating_table(kept, rating_factor(infos, factor))
         summary = ratings.summarise(rows)
         res.tables["ratings_summary"] = summary[["condition", "n", "mean", "ci_low", "ci_high"]]
-        lmm = ratings.mixed_model(rows)
+        try:
+            lmm, label = ratings.mixed_model(rows), "LMM"
+            title = "Linear mixed model (crossed participant + stimulus)"
+        except AnalysisError as err:
+            lmm, label = ratings.fixed_model(rows), "OLS"
+            title = "Least squares (no random effect identifiable)"
+            res.notes.append(f"ratings: {err}; fitted by least squares instead")
         models.append(ratings.mixed_table(lmm))
         chi2, p, df = ratings.condition_test(lmm)
-        res.model_texts["Linear mixed model (crossed participant + stimulus)"] = str(lmm.summary())
-        res.model_texts["LMM Wald test of condition"] = f"chi2({df}) = {chi2:.3f}, p = {p:.3g}"
+        res.model_texts[title] = str(lmm.summary())
+        stat = "F" if label == "OLS" else "chi2"
+        res.model_texts[f"{label} Wald test of condition"] = (
+            f"{stat}({df}) = {chi2:.3f}, p = {p:.3g}")
         ordinal = ratings.ordinal_model(rows)
         models.append(ordinal)
-        res.tables["contrasts"] = ratings.contrasts(rows)
+        if rows["participant"].nunique() >= 2:
+            res.tables["contrasts"] = ratings.contrasts(rows)
+        else:
+            res.notes.append("one participant: no pairwise contrasts between participants' "
+                             "means; rating intervals bootstrap that participant's trials")
         res.figures += figures.ratings(summary, rows, fig_dir)
         ref = str(rows["condition"].cat.categories[0])
         res.headlines.append(
             "ratings: " + ", ".join(f"{r.condition} {r.mean:.2f} [{r.ci_low:.2f}, {r.ci_high:.2f}]"
                                     for r in summary.itertuples())
-            + f"; LMM condition effect chi2({df}) = {chi2:.2f}, p = {p:.3g} (reference {ref})"
+            + f"; {label} condition effect {stat}({df}) = {chi2:.2f}, p = {p:.3g} (reference {ref})"
         )
     if kinds & {"yesno", "2afc"}:
         det = choices.detection(kept, target)

@@ -227,3 +227,21 @@ def test_bad_options(sessions, tmp_path):
     line = one_line_error(synergy("analyze", sessions["rating"], "--out", tmp_path / "o",
                                   "--rt-min", "5", "--rt-max", "1"))  # fmt: skip
     assert "RT window" in line
+
+
+def test_pipeline_stage_analyses_the_experiment_session(sessions, tmp_path):
+    from types import SimpleNamespace
+
+    from analysis.pipeline import stage
+
+    tsv = sorted(sessions["rating"].rglob("*_beh.tsv"))[0]
+    lines: list[str] = []
+    ctx = SimpleNamespace(out=tmp_path, results={"experiment": {"trials": tsv,
+                          "folder": sessions["rating"]}}, report=lines.append)  # fmt: skip
+    stage(ctx)
+    report = tmp_path / "analysis" / "report.html"
+    assert report.is_file() and ctx.results["analysis"]["report"] == report
+    assert any(str(report.resolve()) in ln for ln in lines)
+    assert any("1 session(s)" in ln for ln in lines)
+    summary = pd.read_csv(tmp_path / "analysis" / "ratings_summary.csv")
+    assert len(summary) == 4 and summary["ci_low"].notna().all()
