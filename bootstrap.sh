@@ -16,7 +16,10 @@ cd "$(dirname "$0")"
 ACTION="${1:-main}"
 shift || true
 APT_PACKAGES=(python3 python3-venv python3-pip libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libosmesa6
-              xvfb xdotool libportaudio2 libjack-jackd2-0)
+              xvfb xdotool libportaudio2 libjack-jackd2-0
+              # Qt's xcb platform (PsychoPy's participant dialog): libraries PyQt6 does not ship
+              libxcb-icccm4 libxcb-keysyms1 libxcb-image0 libxcb-render-util0 libxcb-shape0
+              libxcb-xkb1 libxkbcommon-x11-0 libxcb-cursor0)
 EXTRAS="render,c3d,distributed,experiments,analysis,test"
 
 log() { printf '[bootstrap] %s\n' "$*"; }

@@ -144,3 +144,22 @@ def test_bad_input_stops_before_the_first_trial(synth, tmp_path, capsys, monkeyp
     finally:
         victim.write_bytes(original)
     assert not (tmp_path / "sub-01").exists()
+
+
+def test_without_participant_a_dialog_asks(synth, tmp_path, xvfb_display):  # noqa: F811
+    folder, design = synth
+    argv = [*SYNERGY, "experiment", "run", str(design), "--out", str(tmp_path), "--simulate",
+            "2", "--window", "400x300", "--set", "blocks=[{name = \"main\", repeats = 1}]"]
+    proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)  # fmt: skip
+    found = subprocess.run(["xdotool", "search", "--sync", "--name", "^synth$"],
+                           capture_output=True, text=True, timeout=120)  # fmt: skip
+    window = found.stdout.split()[0]
+    subprocess.run(["xdotool", "windowfocus", "--sync", window, "type", "--delay", "30", "42"],
+                   check=True, timeout=30)  # fmt: skip
+    time.sleep(0.3)
+    subprocess.run(["xdotool", "key", "--window", window, "Return"], check=True, timeout=30)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err[-2000:]
+    rows = read_tsv(_files(tmp_path, "42", "synth")[0])
+    assert len(rows) == 2 and {r["participant"] for r in rows} == {"42"}
