@@ -108,6 +108,11 @@ def test_learn_on_a_folder_of_own_bvh_files(own_folder, tmp_path, capsys):
     assert model.provenance["clips"] == ["walk01", "walk02"]
     assert model.skeleton.roles["left_knee"] == ("LeftLeg", "name")
     assert "x 66 DOFs" in capsys.readouterr().out
+    # the data have no run style: synthesis takes a stand-in named on the command line
+    bvh = tmp_path / "morph.bvh"
+    assert main(["synthesize", str(out), "--seconds", "2", "--run-style", "straight",
+                 "--out", str(bvh)]) == 0
+    assert bvh.stat().st_size > 0
 
 
 def test_pipeline_data_stage_on_a_folder(own_folder, tmp_path, capsys):

@@ -28,6 +28,25 @@ def _model_dir(ctx) -> Path:
     return folder
 
 
+def _stand_ins(ctx, model_dir: Path) -> list[str]:
+    """``--turn-style``/``--run-style`` for a model of one's own data that lacks them: the
+    morph then walks straight there (reported), instead of stopping."""
+    from synergy_core.demixing.model_store import load_model
+    from synergy_core.errors import SynergyError
+    from synergy_core.synthesis.sequences import pick_style
+
+    model = load_model(model_dir)
+    straight = pick_style(model, "straight")
+    out = []
+    for role in ("turn", "run"):
+        try:
+            pick_style(model, role)
+        except SynergyError:
+            ctx.report(f"   the data have no {role} style: the morph walks {straight!r} there")
+            out += [f"--{role}-style", straight]
+    return out
+
+
 def stage(ctx) -> None:
     """Pipeline stage: write ``<out>/synthesis/morph.{bvh,csv,json}`` and the table."""
     from synergy_core.cli import main
@@ -40,6 +59,7 @@ def stage(ctx) -> None:
     argv = ["synthesize", str(model_dir), "--sequence", "morph", "--seconds", seconds]
     argv += ["--out", str(bvh), "--reconstruction", str(table), "--dataset", ctx.dataset]
     argv += ["--joint-map", str(ctx.joint_map)] if ctx.joint_map else []
+    argv += _stand_ins(ctx, model_dir)
     if main(argv) != 0:
         raise RuntimeError(f"synergy {' '.join(argv)} failed")
     ctx.results["synthesis"] = {"bvh": bvh, "csv": bvh.with_suffix(".csv"), "table": table}

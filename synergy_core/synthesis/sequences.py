@@ -80,7 +80,8 @@ def morph_sequence(model, seconds: float = 20.0, styles: dict[str, str] | None =
     """
     styles = dict(styles or {})
     for role in ("straight", "turn", "run"):
-        styles.setdefault(role, pick_style(model, role))
+        if role not in styles:  # (setdefault would look the role up even when given)
+            styles[role] = pick_style(model, role)
     schedule = StyleSchedule(
         tuple(f * seconds for f, _ in MORPH_KEYS), tuple(styles[r] for _, r in MORPH_KEYS)
     )
