@@ -9,7 +9,9 @@ a small anechoic model of the real DeepMimic gait cycles (few iterations).
 from __future__ import annotations
 
 import math
+import re
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -233,3 +235,35 @@ def test_key_perturbs_a_crowd_from_the_next_refresh(win, live_model, tmp_path):
         assert (moved > 1e-5) if k >= k_effect else (moved == 0.0)
     input_delay_ms = 1e3 * (cols["key_time_s"] - t_inject)
     assert 0 < cols["input_latency_ms"] < 1.5 * D * 1e3 + max(input_delay_ms, 0.0)
+
+
+@pytest.mark.parametrize(
+    ("table", "factors", "named"),
+    [
+        ({"kind": "walker", "colour": "red"}, {}, "stimuli.live.colour"),
+        ({"kind": "robot"}, {}, "stimuli.live.kind"),
+        ({"kind": "walker", "duration_s": -1}, {}, "stimuli.live.duration_s"),
+        ({"kind": "walker"}, {"display": ["pointlight", "stick"]}, "stimuli.live.display"),
+        ({"kind": "crowd", "scenario": "thesis-1-all-to-all-fulfils",
+          "coupling_levels": {"below": 0.3}}, {"coupling": ["below", "above"]},
+         "stimuli.live.coupling_levels"),
+        ({"kind": "crowd", "scenario": "x", "interaction": [{"key": "space", "action": "jump"}]},
+         {}, "stimuli.live.interaction[0]"),
+    ],
+)  # fmt: skip
+def test_bad_live_tables_name_the_key(tmp_path, table, factors, named):
+    from experiments.live.design import LiveDesignError, check
+
+    with pytest.raises(LiveDesignError, match=re.escape(named)):
+        check(tmp_path / "design.toml", table, factors)
+
+
+def test_live_table_defaults_and_trial_stimuli(live_model):
+    from experiments.live.design import check, live_stimulus
+
+    live = check(Path("d.toml"), {"kind": "walker", "model": str(live_model[1])}, {"eta": [0.5]})
+    pair = live_stimulus(live, {"source": "synthesised"}, intensity=0.4, target_side="right")
+    assert pair.eta == (0.4, 0.0) and [f.avatars for f in pair.fields] == [(0,), (1,)]
+    assert pair.noise_avatars == [0]  # only the synthesised walker would get noise
+    single = live_stimulus(live, {"source": "recorded"})
+    assert single.eta == (0.0,) and len(single.fields) == 1
