@@ -122,15 +122,8 @@ def joint_centres(markers: Markers, leg_length_m: float | None = None) -> dict[s
     """
     m = {label: _marker(markers, label) for label in LOWER_BODY}
     labels = {label.split(":")[-1].upper() for label in markers.labels}
-    if {"LPSI", "RPSI"} <= labels:
-        sacrum = 0.5 * (_marker(markers, "LPSI") + _marker(markers, "RPSI"))
-    else:
-        sacrum = _marker(markers, "SACR")
     origin = 0.5 * (m["LASI"] + m["RASI"])
-    left = _unit(m["LASI"] - m["RASI"])
-    fwd = origin - sacrum
-    fwd = _unit(fwd - np.sum(fwd * left, axis=-1, keepdims=True) * left)
-    up = np.cross(fwd, left)
+    left, up, fwd = np.moveaxis(_pelvis_frame(markers), -1, 0)
     r = MARKER_RADIUS_M
     inter_asis = float(np.nanmedian(np.linalg.norm(m["LASI"] - m["RASI"], axis=-1)))
     leg = leg_length_m or float(np.nanmedian(np.mean([
