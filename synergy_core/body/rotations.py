@@ -57,7 +57,12 @@ def euler_to_matrix(angles: np.ndarray, order: str) -> np.ndarray:
     angles = np.asarray(angles, dtype=float)
     out = np.broadcast_to(np.eye(3), angles.shape[:-1] + (3, 3)).copy()
     for n, axis in enumerate(order):
-        out = out @ axis_angle_matrix(axis, angles[..., n])
+        # out @ axis_angle_matrix(axis, a) changes two columns only (j, k after the axis)
+        i = _AXES[axis]
+        j, k = (i + 1) % 3, (i + 2) % 3
+        c, s = np.cos(angles[..., n, None]), np.sin(angles[..., n, None])
+        col_j, col_k = out[..., :, j], out[..., :, k]
+        out[..., :, j], out[..., :, k] = c * col_j + s * col_k, c * col_k - s * col_j
     return out
 
 

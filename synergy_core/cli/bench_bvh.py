@@ -2,10 +2,11 @@
 
 Times :func:`~synergy_core.io.bvh.read_bvh` and :func:`~synergy_core.io.bvh.write_bvh`
 on ``test.bvh`` of the ``walk-take`` dataset (or ``--file``), median of ``--repeats``
-runs. Side by side in the same run, as baselines for the reader: a straightforward
-line-by-line parse of the ``MOTION`` block in Python (``str.split`` and ``float``
-per value, no header, no rotations), and ``bvhio.readAsBvh`` when ``bvhio`` is
-importable (it is not a dependency; install it into the environment to compare).
+runs in CPU time (wall clock beside). Side by side in the same run, as baselines for
+the reader: a straightforward line-by-line parse of the ``MOTION`` block in Python
+(``str.split`` and ``float`` per value, no header, no rotations), and
+``bvhio.readAsBvh`` when ``bvhio`` is importable (it is not a dependency; install it
+into the environment to compare).
 """
 
 from __future__ import annotations
@@ -30,13 +31,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_run)
 
 
-def _median_s(fn: Callable[[], object], repeats: int) -> float:
-    times = []
+def _median_s(fn: Callable[[], object], repeats: int, result: dict, name: str) -> None:
+    """Median CPU seconds of ``fn`` (this process) as ``result[name + "_s"]``, and the
+    median wall seconds as ``result[name + "_wall_s"]``."""
+    times, walls = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        c0, w0 = time.process_time(), time.perf_counter()
         fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        times.append(time.process_time() - c0)
+        walls.append(time.perf_counter() - w0)
+    result[f"{name}_s"] = statistics.median(times)
+    result[f"{name}_wall_s"] = statistics.median(walls)
 
 
 def _python_lines(path: Path) -> list[list[float]]:
@@ -61,18 +66,20 @@ def _run(args: argparse.Namespace) -> int:
         "frames": motion.n_frames,
         "joints": motion.skeleton.n_joints,
         "repeats": args.repeats,
-        "read_bvh_s": _median_s(lambda: read_bvh(path), args.repeats),
-        "python_lines_s": _median_s(lambda: _python_lines(path), args.repeats),
+        "clock": "CPU time of this process (_s); wall clock beside (_wall_s)",
     }
+    for _ in range(2):  # twice, reader and baseline in turn: the second pass is reported
+        _median_s(lambda: read_bvh(path), args.repeats, result, "read_bvh")
+        _median_s(lambda: _python_lines(path), args.repeats, result, "python_lines")
     try:
         import bvhio
     except ImportError:
         result["bvhio_s"] = None
     else:
-        result["bvhio_s"] = _median_s(lambda: bvhio.readAsBvh(str(path)), args.repeats)
+        _median_s(lambda: bvhio.readAsBvh(str(path)), args.repeats, result, "bvhio")
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "out.bvh"
-        result["write_bvh_s"] = _median_s(lambda: write_bvh(motion, out), args.repeats)
+        _median_s(lambda: write_bvh(motion, out), args.repeats, result, "write_bvh")
     for name in ("python_lines", "bvhio"):
         base = result[f"{name}_s"]
         result[f"speedup_vs_{name}"] = None if base is None else base / result["read_bvh_s"]

@@ -285,6 +285,12 @@ def _parse_motion_header(path: Path, rest: bytes, motion_line: int):
 def _parse_frames(path: Path, body: bytes, frames: int, n_channels: int, first_line: int):
     """The frame lines as an array (frames, n_channels), checked line by line."""
     buf = np.frombuffer(body, dtype=np.uint8)
+    if n_channels:
+        from synergy_core.io.bvh_frames import parse_frames  # numba: loaded when reading
+
+        values, ok = parse_frames(buf, frames, n_channels)
+        if ok:  # exact (strtod's doubles), every line complete, all finite
+            return values
     # Values per line, vectorised: a value starts where a separator byte (space or any
     # control byte; stray control bytes then fail to parse below) is followed by
     # another byte; the newline positions split the value starts into lines.
@@ -387,8 +393,8 @@ def _build_motion(path: Path, joints: list[_Joint], values: np.ndarray, frame_ti
     offsets = offsets * scale
     F, J = values.shape[0], len(joints)
     rotations = np.broadcast_to(np.eye(3), (F, J, 3, 3)).copy()
-    translations = np.broadcast_to(offsets, (F, J, 3)).copy()
-    moved = np.zeros(J, dtype=bool)  # joints with position channels
+    root = np.broadcast_to(offsets[0], (F, 3)).copy()
+    translations = None  # (F, J, 3), only for rigs with position channels below the root
     by_order: dict[str, tuple[list[int], list[list[int]]]] = {}  # order -> joints, columns
     column = 0
     for j, joint in enumerate(joints):
@@ -396,9 +402,12 @@ def _build_motion(path: Path, joints: list[_Joint], values: np.ndarray, frame_ti
         for c, name in enumerate(joint.channels, column):
             if name.endswith("rotation"):
                 rot_cols.append(c)
+            elif j == 0:
+                root[:, "XYZ".index(name[0])] = values[:, c] * scale
             else:
+                if translations is None:
+                    translations = np.broadcast_to(offsets, (F, J, 3)).copy()
                 translations[:, j, "XYZ".index(name[0])] = values[:, c] * scale
-                moved[j] = True
         column += len(joint.channels)
         if rot_cols:
             order = "".join(c[0] for c in joint.channels if c.endswith("rotation"))
@@ -410,11 +419,16 @@ def _build_motion(path: Path, joints: list[_Joint], values: np.ndarray, frame_ti
         check_angles(str(path), values[:, rot], 1.0 / frame_time, rot)
     # one vectorised Euler conversion per rotation order, over all frames and joints
     for order, (js, cols) in by_order.items():
-        rotations[:, js] = euler_to_matrix(np.deg2rad(values[:, np.array(cols)]), order)
-    root_positions = check_positions(str(path), translations[:, 0] - offsets[0],
+        if len(order) == 3:  # compiled (the same product as euler_to_matrix)
+            from synergy_core.io.bvh_frames import euler_rotations
+
+            axes = np.array(["XYZ".index(a) for a in order])
+            euler_rotations(values, np.array(js), np.array(cols), axes, rotations)
+        else:
+            rotations[:, js] = euler_to_matrix(np.deg2rad(values[:, np.array(cols)]), order)
+    root_positions = check_positions(str(path), root - offsets[0],
                                      1.0 / frame_time, "the root", repair=repair)  # fmt: skip
-    translations[:, 0] = offsets[0]
-    local = translations if moved[1:].any() else None
+    local = translations
     skeleton = Skeleton(
         names=tuple(j.name for j in joints),
         parents=parents,

@@ -70,6 +70,10 @@ def impossible_frames(positions: np.ndarray, fps: float, gaps: bool = False) -> 
     with np.errstate(invalid="ignore"):
         far = np.abs(np.where(finite, pts, 0.0)).max(axis=(1, 2)) > MAX_EXTENT_M
     bad = bad_value.any(axis=(1, 2)) | far
+    if F > 1 and not bad.any():  # every frame possible so far: last is always f - 1
+        step = np.fmax.reduce(np.abs(np.diff(pts, axis=0)).reshape(F - 1, -1), axis=1)
+        if np.all(np.nan_to_num(step, nan=0.0) <= MAX_SPEED_M_S * 1 / fps):
+            return bad  # (the frame loop below gives the same where a speed is exceeded)
     last = None
     for f in range(F):
         if bad[f]:
