@@ -41,8 +41,14 @@ from functools import cached_property
 
 import numpy as np
 
-from synergy_core.crowd import pair_kernels
 from synergy_core.errors import ConfigError
+
+
+def _kernels():
+    """:mod:`synergy_core.crowd.pair_kernels`, imported on first use (numba)."""
+    from synergy_core.crowd import pair_kernels
+
+    return pair_kernels
 
 
 def wrap_angle(angle: np.ndarray) -> np.ndarray:
@@ -255,7 +261,7 @@ class Pairs:
     def min_distance(self) -> float:
         """Smallest distance between the avatars of a pair, metres (inf without pairs)."""
         if self._nearest is None:
-            self._nearest = pair_kernels.nearest_pair_distance(self.positions, self.a, self.b)
+            self._nearest = _kernels().nearest_pair_distance(self.positions, self.a, self.b)
         return float(self._nearest)
 
     def within(self, radius: float) -> Pairs:
@@ -282,7 +288,7 @@ def neighbour_pairs(positions: np.ndarray, radius: float) -> Pairs:
     if len(positions) < 2:
         empty = np.zeros(0, np.int64)
         return Pairs(positions, empty, empty, np.inf)
-    return Pairs(positions, *pair_kernels.unordered_pairs(positions, float(radius)))
+    return Pairs(positions, *_kernels().unordered_pairs(positions, float(radius)))
 
 
 def pair_repellers(
@@ -300,7 +306,7 @@ def pair_repellers(
     avoid, predict : ndarray, shape (N,)
         Zero where switched off.
     """
-    return pair_kernels.heading_terms(
+    return _kernels().heading_terms(
         np.ascontiguousarray(phi, dtype=float),
         pairs.positions,
         np.ascontiguousarray(velocities, dtype=float),
@@ -370,7 +376,7 @@ def nearest_in_lane(
 ) -> np.ndarray:
     """Per avatar, the smallest :func:`lane_clearance` over the pairs closer than
     ``radius`` metres (both orders of each pair; compiled), ``inf`` if none; shape (N,)."""
-    return pair_kernels.lane_clearance_min(
+    return _kernels().lane_clearance_min(
         np.ascontiguousarray(heading, dtype=float), pairs.positions, pairs.a, pairs.b,
         float(radius), float(lane_half_width),
     )

@@ -34,7 +34,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 from synergy_core.dynamics.coupling import CouplingGraph, adjacency
 from synergy_core.dynamics.primitives import limit_cycle, van_der_pol
@@ -297,6 +296,8 @@ def _threshold(mu: Callable[[float], float], target: float) -> float:
         lo *= 2.0
         if lo < -1e9:
             return float("-inf")
+    from scipy.optimize import brentq  # SciPy's optimiser loads when a bound is solved for
+
     return float(brentq(lambda k: mu(k) - target, lo, hi, xtol=1e-12, rtol=1e-12))
 
 

@@ -23,11 +23,21 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import sparse
 
 from synergy_core.errors import SynergyError
+
+if TYPE_CHECKING:
+    from scipy import sparse
+
+
+def _sparse():
+    """``scipy.sparse``, imported on first use (it costs 0.2 s at start-up)."""
+    from scipy import sparse
+
+    return sparse
 
 
 class CouplingError(SynergyError, ValueError):
@@ -107,7 +117,7 @@ def sparse_adjacency(topology: str, n: int) -> sparse.csr_array:
     else:
         raise CouplingError("an all-to-all graph has no sparse adjacency; use from_topology")
     r, c = np.concatenate([rows, cols]), np.concatenate([cols, rows])
-    a = sparse.csr_array((np.ones(len(r)), (r, c)), shape=(n, n))
+    a = _sparse().csr_array((np.ones(len(r)), (r, c)), shape=(n, n))
     a.sum_duplicates()  # a ring of 2 would double its one edge; rings need n >= 3
     return a
 
@@ -198,7 +208,7 @@ def _check_schedule(schedule: Sequence[tuple[float, float]] | None) -> np.ndarra
 
 def _check_sparse(a, name: str = "adjacency") -> sparse.csr_array:
     """:func:`check_adjacency` for a scipy sparse matrix; returns it as CSR."""
-    a = sparse.csr_array(a, dtype=float)
+    a = _sparse().csr_array(a, dtype=float)
     if a.ndim != 2 or a.shape[0] != a.shape[1] or a.shape[0] < 1:
         raise CouplingError(f"{name} must be a square (n, n) matrix, got shape {a.shape}")
     a.sum_duplicates()
@@ -259,7 +269,7 @@ class CouplingGraph:
         if isinstance(adjacency, _Complete):
             self._complete = adjacency.members
             self.topology = adjacency.topology
-        elif sparse.issparse(adjacency):
+        elif _sparse().issparse(adjacency):
             self._sparse = _check_sparse(adjacency)
         else:
             dense = check_adjacency(adjacency)
@@ -268,7 +278,7 @@ class CouplingGraph:
                 self._complete = np.ones(n, bool)
                 self.topology = "all-to-all"
             else:
-                self._sparse = sparse.csr_array(dense)
+                self._sparse = _sparse().csr_array(dense)
         if self._sparse is not None:
             self._degree = np.asarray(self._sparse.sum(axis=1)).ravel()
             self.n = self._sparse.shape[0]
@@ -315,8 +325,8 @@ class CouplingGraph:
         if self._complete is not None:
             adj = _Complete(self._complete & members, None)
         else:
-            keep = sparse.diags_array(members.astype(float))
-            adj = sparse.csr_array(keep @ self._sparse @ keep)
+            keep = _sparse().diags_array(members.astype(float))
+            adj = _sparse().csr_array(keep @ self._sparse @ keep)
         return CouplingGraph(adj, self.k, alpha=alpha, leader_mask=leader_mask)
 
     @property
@@ -344,7 +354,7 @@ class CouplingGraph:
             return float(np.linalg.eigvalsh(laplacian(self._sparse.toarray()))[-1])
         from scipy.sparse.linalg import eigsh
 
-        lap = sparse.diags_array(self._degree) - self._sparse
+        lap = _sparse().diags_array(self._degree) - self._sparse
         return float(eigsh(lap, k=1, which="LA", return_eigenvectors=False)[0])
 
     def active(self, t: float) -> bool:

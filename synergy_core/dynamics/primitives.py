@@ -15,7 +15,6 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from synergy_core.errors import SynergyError
 
@@ -155,6 +154,8 @@ def _cycle(zeta: float, a: float, omega0: float) -> tuple[float, tuple[float, fl
     """Period (s) and the state at the maximum of y on the limit cycle."""
     _check_vdp(zeta, a, omega0)
 
+    from scipy.integrate import solve_ivp  # loads SciPy's integrators (0.5 s) when used
+
     def rhs(_t: float, s: np.ndarray) -> list[float]:  # scalar form of 4.2, for solve_ivp
         return [s[1], -zeta * (s[0] * s[0] - a) * s[1] - omega0 * omega0 * s[0]]
 
@@ -213,6 +214,8 @@ def limit_cycle(zeta: float, a: float, omega0: float, n_samples: int) -> np.ndar
         raise PrimitiveParameterError(f"n_samples must be at least 2, got {n_samples}")
     period, s0 = _cycle(float(zeta), float(a), float(omega0))
     t = np.arange(int(n_samples)) * (period / int(n_samples))
+
+    from scipy.integrate import solve_ivp  # loads SciPy's integrators (0.5 s) when used
 
     def rhs(_t: float, s: np.ndarray) -> list[float]:  # scalar form of 4.2, for solve_ivp
         return [s[1], -zeta * (s[0] * s[0] - a) * s[1] - omega0 * omega0 * s[0]]
