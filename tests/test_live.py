@@ -267,3 +267,29 @@ def test_live_table_defaults_and_trial_stimuli(live_model):
     assert pair.noise_avatars == [0]  # only the synthesised walker would get noise
     single = live_stimulus(live, {"source": "recorded"})
     assert single.eta == (0.0,) and len(single.fields) == 1
+
+
+def test_trigger_and_steer_change_the_walker_from_the_next_step():
+    """The one-shot movement (4.3) and steering (5.12) act on the step after the key."""
+    from synth_support import one_shot_model
+
+    model = one_shot_model()
+    dt = 1 / 120
+    pair = [WalkerSynthesis(model, dt, 1, one_shot_style="punch",
+                            steer_styles=("straight", "turn-left", "turn-left"))
+            for _ in range(2)]  # fmt: skip
+    for _ in range(30):
+        assert np.array_equal(pair[0].step(), pair[1].step())
+    pair[0].trigger()
+    n = int(model.period_s[model.style_index("punch")] / dt)
+    moved = [np.abs(pair[0].step() - pair[1].step()).max() for _ in range(n)]
+    assert moved[0] > 0 and max(moved) > 0.1, max(moved)  # metres: the punch
+    steer = [WalkerSynthesis(model, dt, 1, steer_styles=("straight", "turn-left", "turn-left"))
+             for _ in range(2)]  # fmt: skip
+    steer[0].steer("left")
+    heading = []
+    for _ in range(240):
+        steer[0].step(), steer[1].step()
+        h = [s.generator.planter.heading[0] for s in steer]
+        heading.append(h[0] - h[1])
+    assert heading[0] != 0 and abs(heading[-1]) > 0.2  # radians turned in 2 s
