@@ -80,6 +80,9 @@ class Display:
         self.logfile = logging.LogFile(str(log_path), level=logging.INFO, filemode="a")
         d = design.display
         full, size = _window_size(window)
+        # real-time priority where permitted (PsychoPy logs when not), taken before the
+        # window so that the GL driver's threads (llvmpipe rasterisers) inherit it
+        core.rush(True)
         level = logging.console.level
         logging.console.setLevel(logging.ERROR)  # "no saved calibration": the design has it
         mon = monitors.Monitor("synergy-lab", width=d["width_cm"], distance=d["distance_cm"],
@@ -91,7 +94,6 @@ class Display:
         logging.flush()  # messages are filtered when flushed
         logging.console.setLevel(level)
         mon.setSizePix(list(self.win.size))
-        core.rush(True)  # real-time priority where permitted (PsychoPy logs when not)
         self.kb = keyboard.Keyboard(backend="ptb")
         self.mouse = event.Mouse(win=self.win)
         self.text = visual.TextStim(self.win, text="", height=24, wrapWidth=self.win.size[0] * 0.8)

@@ -6,9 +6,11 @@ content time is refreshes elapsed times the measured interval, so a dropped fram
 content), ``on_key`` for keys during the stimulus, ``extra_columns()`` after it and
 ``close()``. Videos (this module) and live walkers (issue 12) implement it.
 
-Videos are decoded ahead into memory (imageio-ffmpeg; PsychoPy's MovieStim is not used),
-and the picture of content time t is video frame floor(t * fps), uploaded into an
-``ImageStim`` only when it changes.
+Videos are decoded ahead (imageio-ffmpeg; PsychoPy's MovieStim is not used) and
+uploaded ahead, one ``ImageStim`` texture per video frame, before the fixation: the
+frame loop only draws the picture of content time t, video frame floor(t * fps).
+(Setting ``ImageStim.image`` per frame instead cost about 4 ms more per new frame on
+llvmpipe, a dropped refresh under load.)
 """
 
 from __future__ import annotations
@@ -62,9 +64,7 @@ class VideoStimulus:
         self.height_deg = height_deg
         self.x_deg = x_deg
         self.shown: list[tuple[int, int]] = []
-        self._frames: list = []
-        self._stim = None
-        self._current = -1
+        self._stims: list = []
         self.fps = float("nan")
         self.duration_s = 0.0
 
@@ -77,24 +77,21 @@ class VideoStimulus:
         frames, fps = read_video(self.path)
         self.fps = fps
         self.duration_s = frames.shape[0] / fps
-        self._frames = [Image.fromarray(f) for f in frames]  # uint8 PIL: exact, no flip
         h, w = frames.shape[1:3]
-        self._stim = visual.ImageStim(
-            win, image=self._frames[0], units="deg", pos=(self.x_deg, 0.0),
-            size=(self.height_deg * w / h, self.height_deg), interpolate=True, autoLog=False,
-        )  # fmt: skip
-        self._current = 0
+        size = (self.height_deg * w / h, self.height_deg)
+        self._stims = [  # uint8 PIL images: exact, no flip needed
+            visual.ImageStim(win, image=Image.fromarray(f), units="deg", pos=(self.x_deg, 0.0),
+                             size=size, interpolate=True, autoLog=False)
+            for f in frames
+        ]  # fmt: skip
 
     def frame_at(self, content_time_s: float) -> int:
         """Video frame of a content time: floor(t * fps), held at the last frame."""
-        return min(int(content_time_s * self.fps + 1e-6), len(self._frames) - 1)
+        return min(int(content_time_s * self.fps + 1e-6), len(self._stims) - 1)
 
     def draw(self, frame: int, content_time_s: float) -> None:
         index = self.frame_at(content_time_s)
-        if index != self._current:
-            self._stim.image = self._frames[index]
-            self._current = index
-        self._stim.draw()
+        self._stims[index].draw()
         self.shown.append((frame, index))
 
     def on_key(self, key: str, key_time_s: float, frame: int) -> None:
@@ -104,8 +101,7 @@ class VideoStimulus:
         return {}
 
     def close(self) -> None:
-        self._frames = []
-        self._stim = None
+        self._stims = []
 
 
 class PairStimulus:
