@@ -171,12 +171,16 @@ class LiveStimulus(abc.ABC):
         """How long before the flip the loop should poll keys and draw, seconds.
 
         ``LEAD_FACTOR`` times the 90th percentile of the last 30 frames' work plus
-        ``LEAD_MARGIN_S`` (at most ``MAX_LEAD`` intervals): a key that arrives during a
-        refresh is then shown at the next flip, a latency of at most ``D + lead``.
+        ``LEAD_MARGIN_S`` (at most ``MAX_LEAD`` intervals; half an interval before the
+        first frame): a key that arrives during a refresh is then shown at the next
+        flip, a latency of at most ``D + lead``.
         """
+        D = self.interval_s or 0.0
         work = [sum(v) for v in zip(*(p[-30:] for p in self.frame_ms.values()), strict=True)]
-        lead = LEAD_FACTOR * float(np.percentile(work, 90)) / 1e3 if work else 0.0
-        return min(lead + LEAD_MARGIN_S, MAX_LEAD * (self.interval_s or 0.0))
+        if not work:  # nothing measured yet: half a refresh
+            return 0.5 * D
+        lead = LEAD_FACTOR * float(np.percentile(work, 90)) / 1e3
+        return min(lead + LEAD_MARGIN_S, MAX_LEAD * D)
 
     def prepare(self, win) -> None:
         """Build the synthesis for the window's refresh interval, frame it, build the drawers."""
