@@ -53,6 +53,12 @@ def rating_table(data: pd.DataFrame, factor: str) -> pd.DataFrame:
             "among the analysed trials: there is nothing to compare"
         )
     rows["condition"] = present
+    k = len(present.cat.categories)
+    if len(rows) < 2 * k:
+        raise AnalysisError(
+            f"only {len(rows)} rating trials (after exclusions) for {k} conditions: too few "
+            "to model; see the exclusion rules (--max-dropped, --rt-min, --rt-max)"
+        )
     return rows
 
 
@@ -171,7 +177,10 @@ def condition_test(result) -> tuple[float, float, int]:
     """Omnibus Wald test that every condition effect is 0: (chi2, p, df)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        terms = result.wald_test_terms(scalar=True).table
+        try:
+            terms = result.wald_test_terms(scalar=True).table
+        except (ValueError, np.linalg.LinAlgError) as err:
+            raise AnalysisError(f"the test of condition cannot be computed ({err})") from None
     row = terms.loc[[i for i in terms.index if i.startswith("C(condition")][0]]
     return float(row["statistic"]), float(row["pvalue"]), int(row["df_constraint"])
 

@@ -245,3 +245,9 @@ def test_pipeline_stage_analyses_the_experiment_session(sessions, tmp_path):
     assert any("1 session(s)" in ln for ln in lines)
     summary = pd.read_csv(tmp_path / "analysis" / "ratings_summary.csv")
     assert len(summary) == 4 and summary["ci_low"].notna().all()
+
+
+def test_everything_excluded(sessions, tmp_path):
+    line = one_line_error(synergy("analyze", sessions["rating"], "--out", tmp_path / "o",
+                                  "--rt-min", "0.01", "--rt-max", "0.02"))  # fmt: skip
+    assert "every trial was excluded" in line or "too few to model" in line
