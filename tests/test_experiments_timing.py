@@ -101,3 +101,10 @@ def test_stall_is_detected_and_the_video_resumes_at_the_frame_for_its_time(probe
     fps = stall["fps"]
     for i, f in enumerate(frames):
         assert shown[i] == min(int(f[5] * fps + 1e-6), 29)
+
+
+def test_photodiode_patch_is_white_on_stimulus_frames_only(probe):
+    phases, corners = probe["diode"]["phases"], probe["diode"]["corners"]
+    assert len(corners) == len(phases) and phases.count("stimulus") > 10
+    for phase, rgb in zip(phases, corners, strict=True):
+        assert rgb == ([255, 255, 255] if phase == "stimulus" else [0, 0, 0]), phase
