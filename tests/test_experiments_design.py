@@ -250,3 +250,30 @@ def test_yesno_correct_is_signal_detection(morph_set, tmp_path):
     assert abs(hits - 0.841) < 0.05 and abs(fas - 0.159) < 0.05  # Phi(+-d/2)
     assert all(r["correct"] == ((r["response"] == "yes") == (r["source"] == "original"))
                for r in rows)  # fmt: skip
+
+
+def test_sequential_pair_shows_first_then_blank_then_second():
+    from experiments.stimulus import PairStimulus
+
+    class Fake:
+        def __init__(self):
+            self.duration_s, self.drawn = 1.0, []
+
+        def prepare(self, win):
+            pass
+
+        def draw(self, frame, t):
+            self.drawn.append(round(t, 6))
+
+    a, b = Fake(), Fake()
+    pair = PairStimulus(a, b, sequential=True, isi_s=0.5)
+    pair.prepare(None)
+    assert pair.duration_s == 2.5
+    D = 0.25
+    for k in range(10):
+        pair.draw(k, k * D)
+    assert a.drawn == [0.0, 0.25, 0.5, 0.75] and b.drawn == [0.0, 0.25, 0.5, 0.75]
+    side = PairStimulus(Fake(), Fake(), sequential=False)
+    side.prepare(None)
+    side.draw(0, 0.5)
+    assert side.duration_s == 1.0 and side.left.drawn == side.right.drawn == [0.5]
