@@ -147,7 +147,10 @@ def crowd_scenario(n: int, folder: Path, model: str = "quick", k: float = 0.5) -
 
 
 def _window(size: tuple[int, int]):
-    from psychopy import monitors, visual
+    from psychopy import core, monitors, visual
+
+    # real-time priority before the window: llvmpipe's rasteriser threads inherit it
+    core.rush(True)
 
     mon = monitors.Monitor("synergy-timing", width=53.0, distance=60.0, autoLog=False)
     mon.setSizePix(list(size))
