@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from synergy_core.body.anatomy import CORE_ROLES, ROLES, name_roles, resolve, sample_frames
+from synergy_core.body.kinematics import forward_kinematics
 from synergy_core.body.rig_geometry import RigGeometryError, geometry_roles
 from synergy_core.body.rotations import rotvec_to_matrix
 from synergy_core.errors import ConfigError
@@ -65,12 +66,20 @@ def load_joint_map(path: str | Path) -> dict[str, str]:
 AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 
 
+def sampled_positions(motion) -> np.ndarray:
+    """World joint positions (S, J, 3) of at most ``POSITION_FRAMES`` evenly spaced frames."""
+    idx = sample_frames(np.arange(motion.n_frames))
+    lt = None if motion.local_translations is None else motion.local_translations[idx]
+    return forward_kinematics(motion.skeleton, motion.root_positions[idx],
+                              motion.rotations[idx], lt)
+
+
 def detect_up(motion) -> str:
     """The world axis the rig stands along: ``"y"``, ``"z"``, ``"-z"``, ... (legs point the
     other way, :func:`synergy_core.body.rig_geometry.geometry_roles`); ``"y"`` when the
     geometry finds no legs."""
     try:
-        up = geometry_roles(motion.skeleton, sample_frames(motion.positions()))["up"]
+        up = geometry_roles(motion.skeleton, sampled_positions(motion))["up"]
     except RigGeometryError:
         return "y"
     k = int(np.argmax(np.abs(up)))
@@ -114,7 +123,7 @@ def attach_roles(motion, overrides: dict[str, str] | None = None):
     names = name_roles(skeleton)
     positions = None
     if any(role not in names for role in CORE_ROLES):
-        positions = sample_frames(motion.positions())
+        positions = sampled_positions(motion)
     found = resolve(skeleton, positions, overrides)
     roles = {role: (skeleton.names[j], method) for role, (j, method) in found.items()}
     return replace(motion, skeleton=replace(skeleton, roles=roles))
