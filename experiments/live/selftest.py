@@ -98,6 +98,7 @@ def show(win, stim, D: float, vsync: bool, kb=None, stall: tuple[int, float] | N
     win.flip()
     last = core.getTime()
     target = next_flip(core.getTime(), last, D)
+    origin = None if vsync else target  # paced flips keep the grid origin + n D
     t0, k = target, 0
     while k * D < stim.duration_s:
         if kb is not None and keys:
@@ -112,9 +113,9 @@ def show(win, stim, D: float, vsync: bool, kb=None, stall: tuple[int, float] | N
         win.flip()
         t = core.getTime()
         if not flips:
-            t0 = t
+            t0 = t if vsync else origin
         flips.append((t, k * D))
-        target = next_flip(core.getTime(), t, D)
+        target = next_flip(core.getTime(), t, D, origin)
         k = int(round((target - t0) / D))
     return flips
 
