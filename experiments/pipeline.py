@@ -1,5 +1,8 @@
 """Main-job stage ``90-experiment``: a short naturalness-rating session, simulated observer.
 
+The shipped design's 2 practice + 8 trials with ``--quick``, else 2 + 24 (about 1.5
+minutes of presentation).
+
 Runs ``synergy experiment run experiments/naturalness-rating.toml --simulate 1`` in a
 child process (its PsychoPy window must not share the process with the stimuli stage's
 offscreen OpenGL), headless under a private Xvfb when there is no display, and prints
@@ -45,6 +48,8 @@ def stage(ctx) -> None:
     code = "import sys; from synergy_core.cli import main; sys.exit(main(sys.argv[1:]))"
     argv = ["experiment", "run", str(DESIGN), "--participant", PARTICIPANT,
             "--session", str(session), "--out", str(out), "--simulate", "1"]  # fmt: skip
+    if not ctx.quick:  # 3 x 8 main trials: enough for the analysis stage's models
+        argv += ["--set", 'blocks=[{name = "main", repeats = 3}]']
     done = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True)
     if done.returncode != 0:
         raise RuntimeError(f"synergy {' '.join(argv)} failed:\n{done.stderr[-2000:]}")
