@@ -31,7 +31,7 @@ def stage(ctx) -> None:
     """Pipeline stage: ``synergy analyze`` on the main job's simulated session."""
     from analysis.study import analyse
 
-    res = analyse(session_folder(ctx), Path(ctx.out) / "analysis")
+    res = analyse(session_folder(ctx), Path(ctx.out) / "analysis", strict=False)
     n_ex = int(res.trials["excluded"].sum())
     ctx.report(f"   {len(res.infos)} session(s), {len(res.trials)} trials, {n_ex} excluded")
     for line in res.headlines:

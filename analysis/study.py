@@ -65,11 +65,93 @@ def rating_factor(infos: list[SessionInfo], requested: str | None) -> str:
     raise AnalysisError(f"factor {name!r} has one level ({levels}): there is nothing to compare")
 
 
+def _ratings(res: StudyResult, kept: pd.DataFrame, factor: str | None, fig_dir: Path) -> None:
+    rows = ratings.rating_table(kept, rating_factor(res.infos, factor))
+    summary = ratings.summarise(rows)
+    res.tables["ratings_summary"] = summary[["condition", "n", "mean", "ci_low", "ci_high"]]
+    try:
+        lmm, label = ratings.mixed_model(rows), "LMM"
+        title = "Linear mixed model (crossed participant + stimulus)"
+    except AnalysisError as err:
+        lmm, label = ratings.fixed_model(rows), "OLS"
+        title = "Least squares (no random effect identifiable)"
+        res.notes.append(f"ratings: {err}; fitted by least squares instead")
+    chi2, p, df = ratings.condition_test(lmm)
+    res.model_texts[title] = str(lmm.summary())
+    stat = "F" if label == "OLS" else "chi2"
+    res.model_texts[f"{label} Wald test of condition"] = f"{stat}({df}) = {chi2:.3f}, p = {p:.3g}"
+    res.tables["models"] = pd.concat([ratings.mixed_table(lmm), ratings.ordinal_model(rows)],
+                                     ignore_index=True)
+    if rows["participant"].nunique() >= 2:
+        res.tables["contrasts"] = ratings.contrasts(rows)
+    else:
+        res.notes.append("one participant: no pairwise contrasts between participants' "
+                         "means; rating intervals bootstrap that participant's trials")
+    res.figures += figures.ratings(summary, rows, fig_dir)
+    ref = str(rows["condition"].cat.categories[0])
+    res.headlines.append(
+        "ratings: " + ", ".join(f"{r.condition} {r.mean:.2f} [{r.ci_low:.2f}, {r.ci_high:.2f}]"
+                                for r in summary.itertuples())
+        + f"; {label} condition effect {stat}({df}) = {chi2:.2f}, p = {p:.3g} (reference {ref})"
+    )
+
+
+def _detection(res: StudyResult, kept: pd.DataFrame, factor: str | None, fig_dir: Path) -> None:
+    det = choices.detection(kept, res.infos[0].target())
+    res.tables["detection"] = det
+    res.headlines += choices.verdicts(det)
+
+
+def _psychometric(res: StudyResult, kept: pd.DataFrame, factor: str | None,
+                  fig_dir: Path) -> None:  # fmt: skip
+    info = res.infos[0]
+    intensity = info.intensity()
+    sigmoid = ((info.observer or {}).get("choice") or {}).get("sigmoid", "logistic")
+    table, fits = choices.psychometric(choices.choice_trials(kept), intensity, sigmoid)
+    res.tables["psychometric"] = table
+    res.figures += figures.psychometric(table, fits, fig_dir)
+    pooled = table[table["participant"] == choices.POOLED]
+    r = (pooled if len(pooled) else table).iloc[0]
+    res.headlines.append(
+        f"psychometric ({intensity}, pooled): threshold {r['threshold']:.3g} "
+        f"[{r['ci_low']:.3g}, {r['ci_high']:.3g}], slope {r['slope']:.3g}"
+    )
+
+
+def _paired(res: StudyResult, kept: pd.DataFrame, factor: str | None, fig_dir: Path) -> None:
+    target = res.infos[0].target()
+    bt = paired.bradley_terry(paired.comparisons(kept, target),
+                              reference=target[1] if target else None)
+    res.tables["bradley_terry"] = bt
+    res.figures += figures.bradley_terry(bt, fig_dir)
+    res.headlines.append("Bradley-Terry: " + ", ".join(
+        f"{r.condition} {r.scale:+.2f} [{r.ci_low:+.2f}, {r.ci_high:+.2f}]"
+        for r in bt.itertuples()))
+
+
+def _sections(res: StudyResult, kept: pd.DataFrame) -> list[tuple[str, object]]:
+    """The analyses that the tasks present call for, in report order."""
+    kinds = set(kept["response_kind"])
+    info = res.infos[0]
+    forced = not choices.choice_trials(kept).empty
+    paired_ok = info.target() is not None or {"option_a", "option_b"} <= set(kept.columns)
+    wanted = [("ratings", _ratings, "rating" in kinds),
+              ("detection", _detection, bool(kinds & {"yesno", "2afc"})),
+              ("psychometric", _psychometric, forced and info.intensity() is not None),
+              ("Bradley-Terry", _paired, forced and paired_ok)]
+    return [(name, fn) for name, fn, ok in wanted if ok]
+
+
 def analyse(
     path: str | Path, out: str | Path, rules: exclusions.ExclusionRules | None = None,
-    factor: str | None = None, manifest: str | Path | None = None,
+    factor: str | None = None, manifest: str | Path | None = None, strict: bool = True,
 ) -> StudyResult:
-    """Analyse every session under ``path`` and write the results into ``out``."""
+    """Analyse every session under ``path`` and write the results into ``out``.
+
+    With ``strict`` (the command line), an analysis that the data cannot support (too
+    few trials after the exclusions, a one-level factor) stops with its message; without
+    (the main job), the message goes into the report and the other analyses go on.
+    """
     t0 = time.perf_counter()
     data, infos = load_sessions(path, manifest=manifest, with_info=True)
     rules = rules or exclusions.ExclusionRules()
@@ -80,68 +162,21 @@ def analyse(
     res = StudyResult(out=out, infos=infos, trials=marked, rules=rules)
     res.notes += [i.cut for i in infos if i.cut]
     res.tables["exclusions"] = exclusions.summary(marked)
-    kept = exclusions.kept(marked)
-    kinds = set(kept["response_kind"])
-    target = infos[0].target()
-    models = []
-    if "rating" in kinds:
-        rows = ratings.rating_table(kept, rating_factor(infos, factor))
-        summary = ratings.summarise(rows)
-        res.tables["ratings_summary"] = summary[["condition", "n", "mean", "ci_low", "ci_high"]]
+    try:
+        kept = exclusions.kept(marked)
+        sections = _sections(res, kept)
+    except AnalysisError as err:
+        if strict:
+            raise
+        res.headlines.append(f"not analysed: {err}")
+        sections = []
+    for name, section in sections:
         try:
-            lmm, label = ratings.mixed_model(rows), "LMM"
-            title = "Linear mixed model (crossed participant + stimulus)"
+            section(res, kept, factor, fig_dir)
         except AnalysisError as err:
-            lmm, label = ratings.fixed_model(rows), "OLS"
-            title = "Least squares (no random effect identifiable)"
-            res.notes.append(f"ratings: {err}; fitted by least squares instead")
-        models.append(ratings.mixed_table(lmm))
-        chi2, p, df = ratings.condition_test(lmm)
-        res.model_texts[title] = str(lmm.summary())
-        stat = "F" if label == "OLS" else "chi2"
-        res.model_texts[f"{label} Wald test of condition"] = (
-            f"{stat}({df}) = {chi2:.3f}, p = {p:.3g}")
-        ordinal = ratings.ordinal_model(rows)
-        models.append(ordinal)
-        if rows["participant"].nunique() >= 2:
-            res.tables["contrasts"] = ratings.contrasts(rows)
-        else:
-            res.notes.append("one participant: no pairwise contrasts between participants' "
-                             "means; rating intervals bootstrap that participant's trials")
-        res.figures += figures.ratings(summary, rows, fig_dir)
-        ref = str(rows["condition"].cat.categories[0])
-        res.headlines.append(
-            "ratings: " + ", ".join(f"{r.condition} {r.mean:.2f} [{r.ci_low:.2f}, {r.ci_high:.2f}]"
-                                    for r in summary.itertuples())
-            + f"; {label} condition effect {stat}({df}) = {chi2:.2f}, p = {p:.3g} (reference {ref})"
-        )
-    if kinds & {"yesno", "2afc"}:
-        det = choices.detection(kept, target)
-        res.tables["detection"] = det
-        res.headlines += choices.verdicts(det)
-    intensity = infos[0].intensity()
-    forced = choices.choice_trials(kept)
-    if not forced.empty and intensity is not None:
-        sigmoid = ((infos[0].observer or {}).get("choice") or {}).get("sigmoid", "logistic")
-        table, fits = choices.psychometric(forced, intensity, sigmoid)
-        res.tables["psychometric"] = table
-        res.figures += figures.psychometric(table, fits, fig_dir)
-        pooled = table[table["participant"].isin([choices.POOLED])]
-        r = (pooled if len(pooled) else table).iloc[0]
-        res.headlines.append(
-            f"psychometric ({intensity}, pooled): threshold {r['threshold']:.3g} "
-            f"[{r['ci_low']:.3g}, {r['ci_high']:.3g}], slope {r['slope']:.3g}"
-        )
-    if not forced.empty and (target is not None or {"option_a", "option_b"} <= set(kept.columns)):
-        bt = paired.bradley_terry(paired.comparisons(kept, target),
-                                  reference=target[1] if target else None)
-        res.tables["bradley_terry"] = bt
-        res.figures += figures.bradley_terry(bt, fig_dir)
-        res.headlines.append("Bradley-Terry: " + ", ".join(
-            f"{r.condition} {r.scale:+.2f} [{r.ci_low:+.2f}, {r.ci_high:+.2f}]"
-            for r in bt.itertuples()))
-    if models:
-        res.tables["models"] = pd.concat(models, ignore_index=True)
+            if strict:
+                raise
+            res.headlines.append(f"{name}: not analysed: {err}")
     res.tables = {"trials": marked, **res.tables}
     for name, table in res.tables.items():
         write_csv(table, out / f"{name}.csv")
