@@ -251,3 +251,15 @@ def test_everything_excluded(sessions, tmp_path):
     line = one_line_error(synergy("analyze", sessions["rating"], "--out", tmp_path / "o",
                                   "--rt-min", "0.01", "--rt-max", "0.02"))  # fmt: skip
     assert "every trial was excluded" in line or "too few to model" in line
+
+
+def test_main_job_mode_reports_what_it_cannot_analyse(sessions, tmp_path):
+    from analysis.exclusions import ExclusionRules
+    from analysis.study import analyse
+
+    res = analyse(sessions["rating"], tmp_path, rules=ExclusionRules(rt_min_s=0.01,
+                  rt_max_s=0.02), strict=False)  # fmt: skip
+    assert res.headlines == [res.headlines[0]] and "every trial was excluded" in res.headlines[0]
+    assert "every trial was excluded" in (tmp_path / "report.html").read_text()
+    trials = pd.read_csv(tmp_path / "trials.csv")
+    assert trials["excluded"].all()
