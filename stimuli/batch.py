@@ -250,6 +250,21 @@ def finished_rows(out_dir: Path, specs: dict[str, str]) -> dict[str, dict]:
     return done
 
 
+def _refuse_foreign_rows(out_dir: Path, specs: dict[str, str], design: Design) -> None:
+    """Refuse a folder whose manifest lists files of cells this design does not have
+    (its factor levels changed): rewriting the manifest would leave them unlisted."""
+    if not (out_dir / MANIFEST).exists():
+        return
+    foreign = [name for name in read_manifest(out_dir)["path"]
+               if name not in specs and (out_dir / name).exists()]  # fmt: skip
+    if foreign:
+        raise BatchError(
+            f"{out_dir}: holds {len(foreign)} file(s) of cells that are not in "
+            f"{design.path.name} (e.g. {foreign[0]}); render into another --out, or move "
+            "them and manifest.csv away"
+        )
+
+
 def _remove_stale_temporaries(out_dir: Path, cells: list[Cell], suffix: str) -> None:
     """Delete temporaries an interrupted run left (``.NAME.*`` beside each target)."""
     import shutil
@@ -306,6 +321,7 @@ def run_batch(
     specs = {c.filename(suffix): spec_sha256(design, c) for c in cells}
     order = {name: i for i, name in enumerate(specs)}
     with batch_lock(out), sigterm_as_interrupt():
+        _refuse_foreign_rows(out, specs, design)
         done = finished_rows(out, specs)
         pending = [c for c in cells if c.filename(suffix) not in done]
         _remove_stale_temporaries(out, pending, suffix)

@@ -8,7 +8,8 @@
 - Workers ignore SIGINT: a Ctrl-C reaches the whole process group, and the parent,
   not each worker, decides what to keep.
 - Each worker asks the kernel for SIGTERM when its parent dies
-  (``prctl(PR_SET_PDEATHSIG)``, Linux), so a SIGKILLed batch leaves no worker running.
+  (``prctl(PR_SET_PDEATHSIG)``, Linux) and checks its parent twice a second, so a
+  SIGKILLed batch leaves no worker running.
 """
 
 from __future__ import annotations
@@ -19,25 +20,55 @@ import multiprocessing
 import os
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 
 #: Seconds a worker has, after SIGTERM, to clean up before it is killed.
 GRACE_S = 5.0
+#: Seconds between two checks, in a worker, that its parent is still alive.
+WATCH_S = 0.5
 _PR_SET_PDEATHSIG = 1
 
 
+#: Whether this worker is running a task (only then is there something to clean up).
+_busy = False
+
+
 def _raise_exit(signum: int, frame) -> None:
+    if not _busy:  # idle, between tasks: nothing to clean up, and the way out through
+        os._exit(128 + signum)  # multiprocessing's exit handlers can block on its pipes
     raise SystemExit(128 + signum)
 
 
 def _die_with_parent(parent_pid: int) -> None:
-    """Ask for SIGTERM when the parent dies; exit now if it already has."""
+    """Ask for SIGTERM when the parent dies, and watch for it too; exit now if it has.
+
+    ``prctl`` takes unsigned long arguments: they are passed as such (a plain int leaves
+    the upper half of the register undefined, and the kernel may refuse the call). The
+    kernel's signal may land on any thread and leave an idle worker blocked in the read
+    of its next task, so the watch thread also ends the worker itself: at once when idle,
+    after the task's clean-up (at most :data:`GRACE_S`) when busy.
+    """
     if sys.platform.startswith("linux"):
         libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+        zero = ctypes.c_ulong(0)
+        libc.prctl(ctypes.c_int(_PR_SET_PDEATHSIG), ctypes.c_ulong(signal.SIGTERM), zero, zero,
+                   zero)  # fmt: skip
     if os.getppid() != parent_pid:  # the parent died before prctl took effect
         os._exit(128 + signal.SIGTERM)
+
+    main = threading.main_thread().ident
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(WATCH_S)
+        if _busy:  # let the task clean up (SystemExit in the main thread), for a while
+            signal.pthread_kill(main, signal.SIGTERM)
+            time.sleep(GRACE_S)
+        os._exit(128 + signal.SIGTERM)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
 def worker_init(parent_pid: int) -> None:
@@ -49,10 +80,14 @@ def worker_init(parent_pid: int) -> None:
 
 def _call(fn: Callable, *args):
     """Run one task; a SIGTERM during it ends the worker once clean-up has run."""
+    global _busy
+    _busy = True
     try:
         return fn(*args)
     except SystemExit as stop:
         os._exit(stop.code if isinstance(stop.code, int) else 1)
+    finally:
+        _busy = False
 
 
 class WorkerPool:

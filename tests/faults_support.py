@@ -82,7 +82,11 @@ def live_group_members(pgid: int) -> list[str]:
         fields = text[text.rindex(")") + 2 :].split()
         state, group = fields[0], int(fields[2])
         if group == pgid and state != "Z":
-            found.append(f"{stat.parent.name} {state} {text[: text.rindex(')') + 1]}")
+            try:
+                cmd = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode()[:200]
+            except OSError:
+                cmd = "?"
+            found.append(f"{stat.parent.name} {state} {cmd}")
     return found
 
 

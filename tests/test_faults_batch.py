@@ -98,6 +98,16 @@ def test_resume_remakes_exactly_the_cells_whose_specification_changed(tmp_path, 
     assert frames.shape == (10, 32, 32, 3)
 
 
+def test_a_changed_design_never_orphans_listed_files(tmp_path):
+    out = tmp_path / "out"
+    batch.run_batch(load_design(_design(tmp_path)), out, progress=False)
+    before = snapshot(out)
+    fewer = load_design(_design(tmp_path, **{"speed = [1.0, 1.5]": "speed = [1.0]"}))
+    with pytest.raises(batch.BatchError, match=r"holds 3 file\(s\) of cells that are not in"):
+        batch.run_batch(fewer, out, progress=False)
+    assert snapshot(out) == before
+
+
 def test_resume_remakes_damaged_and_unverified_files(tmp_path, counted):
     out = tmp_path / "out"
     design = load_design(_design(tmp_path))
@@ -184,7 +194,10 @@ def _no_process_left(pgid: int, within_s: float) -> None:
     deadline = time.monotonic() + within_s
     while live_group_members(pgid) and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert not live_group_members(pgid), live_group_members(pgid)
+    left = live_group_members(pgid)
+    if left:
+        os.killpg(pgid, signal.SIGKILL)  # do not leave them running after the test
+    assert not left, left
 
 
 @pytest.mark.parametrize(
@@ -206,9 +219,9 @@ def test_interrupted_batch_stops_within_seconds_and_keeps_what_it_finished(
     start = time.monotonic()
     code = proc.wait(timeout=30)
     stopped_s = time.monotonic() - start
-    err = proc.stderr.read()
-    proc.stderr.close()
     _no_process_left(proc.pid, within_s=10.0)  # workers gone, even of a SIGKILLed parent
+    err = proc.stderr.read()  # (a worker left alive would hold the pipe open)
+    proc.stderr.close()
     if sig == signal.SIGKILL:
         assert code == -signal.SIGKILL
         listed = pd.read_csv(out / "manifest.csv")
