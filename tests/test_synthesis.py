@@ -71,23 +71,26 @@ def test_reconstruction_table_rows_and_pca_driven_model(model):
     matrix = gait_matrix()
     original = matrix.trials[matrix.style_index("straight")]
     table = reconstruction_table(original, "straight", model, pca_model(6))
-    assert list(table.columns) == ["model", "unexplained_variance_pct", "n_sources"]
+    assert list(table.columns) == ["model", "sources", "evaluation", "unexplained_variance_pct"]
     assert list(table["model"]) == [
-        "original",
+        "original mocap",
         "offline anechoic",
         "online oscillators + SVR",
         "offline pca",
         "online PCA-driven oscillators",
     ]
     uv = dict(zip(table["model"], table["unexplained_variance_pct"], strict=True))
-    assert uv["original"] == 0.0
+    assert uv["original mocap"] == 0.0
     assert uv["offline anechoic"] == pytest.approx(
         unexplained_variance_pct(original, model.reconstruct("straight"))
     )
     # online synthesis is close to its offline model for both kinds of sources
     assert uv["online oscillators + SVR"] < uv["offline anechoic"] + 2.0
     assert uv["online PCA-driven oscillators"] < uv["offline pca"] + 2.0
-    assert list(table["n_sources"]) == [0, 3, 3, 6, 6]
+    assert list(table["sources"].fillna("")) == [
+        "", "3 periodic", "3 periodic", "6 components", "6 components"
+    ]
+    assert set(table["evaluation"]) == {"in-sample"}
 
 
 def test_table_and_exact_evaluators_agree(model, mapping):
@@ -267,7 +270,7 @@ def test_synthesize_command_writes_bvh_csv_report_and_table(model, tmp_path):
     assert 0 < report["mapping_table_max_error"] < 1e-2 * report["source_range"]
     assert report["schedule"]["styles"][2] == "turn-left"
     rows = pd.read_csv(table)
-    assert list(rows.columns[:2]) == ["model", "unexplained_variance_pct"]
+    assert list(rows.columns) == ["model", "sources", "evaluation", "unexplained_variance_pct"]
     assert "online PCA-driven oscillators" in set(rows["model"])
     # a folder with no model of the asked method is a clear error
     assert main([*argv, "--method", "ica"]) == 2

@@ -167,11 +167,14 @@ def _run(args) -> int:
 
 
 def _reconstruction(args, model, style: str):
+    """The reconstruction table of the straight walk (thesis 4.3.3): in-sample, on the
+    clip left out of a re-fit of the sources (a dataset of one trial per clip) and on
+    the held-out cycles of a long take, offline and online."""
     from synergy_core.body import gait
     from synergy_core.demixing.datamatrix import StyleMatrix
     from synergy_core.demixing.learning import learning_data
     from synergy_core.io.datasets import load_motions
-    from synergy_core.synthesis.reconstruction import reconstruction_table
+    from synergy_core.synthesis.reconstruction import heldout_clip_model, reconstruction_table
 
     if args.pca_model:
         pca = load_model(args.pca_model, "pca")
@@ -181,7 +184,10 @@ def _reconstruction(args, model, style: str):
         pca = None
     # the gait matrix that synergy learn fits (one mean cycle per style); for a model
     # whose styles are gait labels of its own clips, their mean cycle per label
-    matrix = learning_data(args.dataset, T=model.T, joint_map=joint_map_of(args)).gait
+    data = learning_data(args.dataset, T=model.T, joint_map=joint_map_of(args))
+    matrix, heldout_clip = data.gait, None
+    if style in matrix.styles and style in data.provenance["clips"] and len(matrix.styles) > 1:
+        heldout_clip = heldout_clip_model(model, data, style)
     if style not in matrix.styles:
         wanted = set(model.provenance.get("clips", []))
         clips = {k: m for k, m in load_motions(args.dataset, joint_map_of(args)).items()
@@ -198,4 +204,12 @@ def _reconstruction(args, model, style: str):
         raise SynergyError(f"the {args.dataset} cycles lack the model's DOFs {missing}")
     cols = [index[lab] for lab in model.dof_labels]
     original = matrix.trials[matrix.style_index(style)][:, cols]
-    return reconstruction_table(original, style, model, pca)
+    held = data.heldout_cycles
+    cycles = [] if held is None else [
+        held.trials[i][:, cols]
+        for i, name in enumerate(held.styles)
+        if name.rpartition("#")[0] == style
+    ]
+    return reconstruction_table(
+        original, style, model, pca, heldout_clip=heldout_clip, heldout_cycles=cycles
+    )

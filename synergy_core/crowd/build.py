@@ -1,8 +1,12 @@
 """Building a :class:`~synergy_core.crowd.crowd.Crowd` from a validated scenario.
 
 The scenario's ``body`` picks the avatars' bodies: online-synthesised walkers of a learned
-synergy model (``generator:MODEL``, :class:`~synergy_core.crowd.generator_crowd.GeneratorCrowd`)
-or the recorded gait cycles of a dataset clip (:class:`~synergy_core.crowd.bodies.CycleLibrary`).
+synergy model (``generator:MODEL``, the default ``generator:quick`` learns one from the
+default dataset; :class:`~synergy_core.crowd.generator_crowd.GeneratorCrowd`), the recorded
+gait cycles of a dataset clip replayed at the oscillator phase (``replay:DATASET[:CLIP]``,
+:class:`~synergy_core.crowd.bodies.CycleLibrary`), or none (``none``: roots, headings and
+phases only). Groups name their style by a model style or a gait label of the cycle table
+(``straight``, ``turn-left``, ...; :meth:`SynergyModel.resolve_style`).
 """
 
 from __future__ import annotations
@@ -20,7 +24,29 @@ from synergy_core.crowd.generator_crowd import GeneratorCrowd
 from synergy_core.crowd.navigation import bearing
 from synergy_core.crowd.scenario import _NO_BODY_STYLE, Scenario, couples_adjacency
 from synergy_core.dynamics.coupling import PeriodicDrive
-from synergy_core.errors import ConfigError
+from synergy_core.errors import ConfigError, SynergyError
+
+#: Prefixes of the ``body`` key.
+BODY_KINDS = ("generator:", "replay:")
+
+
+def body_kind(scenario: Scenario) -> tuple[str, str]:
+    """``("generator" | "replay" | "none", spec)`` of a scenario's ``body`` key.
+
+    Raises
+    ------
+    ConfigError
+        Any other value; the message names the file and the key.
+    """
+    if scenario.body == "none":
+        return "none", ""
+    for prefix in BODY_KINDS:
+        if scenario.body.startswith(prefix) and scenario.body[len(prefix):]:
+            return prefix[:-1], scenario.body[len(prefix):]
+    raise ConfigError(
+        f"{scenario.source}: key 'body' must be 'generator:MODEL' (a model file or folder, "
+        f"or 'quick'), 'replay:DATASET[:CLIP]' or 'none', got {scenario.body!r}"
+    )
 
 
 @cache
@@ -43,6 +69,20 @@ def synergy_model(spec: str):
     return load_model(None if spec == "quick" else spec)
 
 
+_MAPPINGS: dict[int, object] = {}
+
+
+def crowd_mapping(model):
+    """The fitted :class:`~synergy_core.dynamics.mapping.SynergyMapping` (default parameters)
+    of a model, fitted once per model object in this process."""
+    from synergy_core.dynamics.mapping import SynergyMapping
+
+    key = id(model)
+    if key not in _MAPPINGS:
+        _MAPPINGS[key] = (model, SynergyMapping().fit(model.sources, model.periodic))
+    return _MAPPINGS[key][1]
+
+
 @dataclass(frozen=True)
 class _ModelStyles:
     """The styles of a SynergyModel in the shape :func:`build` reads from a body."""
@@ -62,9 +102,11 @@ class _ModelStyles:
         return np.ones(len(self.model.styles))
 
     def style_index(self, name: str, where: str = "style") -> int:
-        if name not in self.model.styles:
-            raise ConfigError(f"{where}: unknown style {name!r}; available: {self.styles}")
-        return self.styles.index(name)
+        """Index of the model style ``name`` names: a style, or a gait label."""
+        try:
+            return self.styles.index(self.model.resolve_style(name))
+        except SynergyError as err:
+            raise ConfigError(f"{where}: {err}") from None
 
 
 def build(scenario: Scenario) -> Crowd:
@@ -75,15 +117,16 @@ def build(scenario: Scenario) -> Crowd:
     styles and may not set their own ``speed_m_s`` or ``period_s``.
     """
     model = None
-    if scenario.body.startswith("generator:"):
-        model = synergy_model(scenario.body.partition(":")[2])
+    kind, spec = body_kind(scenario)
+    if kind == "generator":
+        model = synergy_model(spec)
         for g in scenario.groups:
             if g.period_s is not None or g.speed_m_s is not None or g.near_style is not None:
                 raise ConfigError(
                     f"{scenario.source}: group '{g.name}': speed_m_s, period_s and near_style "
                     "are not available with a generator body"
                 )
-    body = None if scenario.body == "none" or model is not None else body_library(scenario.body)
+    body = body_library(spec) if kind == "replay" else None
     if model is not None:
         body = _ModelStyles(model)
     if body is None:
@@ -192,23 +235,19 @@ def build(scenario: Scenario) -> Crowd:
     generator = None
     vdp_a = None if scenario.oscillator == "hopf" else scenario.vdp["a"]
     if model is not None:
-        from synergy_core.dynamics.mapping import SynergyMapping
         from synergy_core.synthesis.generator import OnlineGenerator
 
-        # a stiffer limit cycle than the mapping's default: the crowd coupling pulls
-        # the amplitude down while the walkers synchronise (GeneratorCrowd.ZETA_RATIO)
-        mapping = SynergyMapping(zeta_ratio=GeneratorCrowd.ZETA_RATIO)
         generator = OnlineGenerator(
             model,
             scenario.n,
             [model.styles[s] for s in np.argmax(style_weights, axis=1)],
             1.0 / scenario.fps,
-            mapping=mapping.fit(model.sources, model.periodic),
+            mapping=crowd_mapping(model),
             phase=np.concatenate(phase0) / (2 * np.pi),
             positions=np.concatenate(positions),
             headings=np.concatenate(headings),
         )
-        vdp_a = generator.mapping.a
+        vdp_a = None  # the generators are paced by Hopf oscillators
 
     def beat(period_s: float) -> PeriodicDrive:
         """A drive on the limit cycle of the first oscillators (Hopf, or Van der Pol's
@@ -267,4 +306,5 @@ def build(scenario: Scenario) -> Crowd:
         return Crowd(**kwargs)
     for key in ("body", "body_styles"):
         kwargs.pop(key)
-    return GeneratorCrowd(generator, "straight", "turn-left", "turn-right", **kwargs)
+    turning = [model.resolve_style(label) for label in ("straight", "turn-left", "turn-right")]
+    return GeneratorCrowd(generator, *turning, **kwargs)

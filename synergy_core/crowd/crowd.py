@@ -218,6 +218,8 @@ class Crowd:
         self.min_distance_m = np.inf
         self.min_column_gap_m = np.inf
         self.dispersion: list[float] = []
+        self.gap_history: list[np.ndarray] = []  # following gaps after each step, metres
+        self.group_dispersion: list[float] = []  # members only, when there is a leader
         self.sync_set = self._sync_set()
 
     # -- pieces of one step ---------------------------------------------------------
@@ -310,30 +312,43 @@ class Crowd:
             d = van_der_pol(state, self.vdp["zeta"], self.vdp["a"], omega)
         return d + coupling
 
-    def coupling_term(self) -> np.ndarray:
-        """Coupling input of every avatar's first oscillator now, shape (N, 2).
+    def coupling_term(self, state: np.ndarray | None = None) -> np.ndarray:
+        """Coupling input of every avatar's first oscillator, shape (N, 2).
 
         ``k sum_j A_ij (x_j - x_i) + alpha b_i (x_0 - x_i)`` for the coupled avatars, 0
-        for the others. It is evaluated once per step and held over the RK4 stages
-        (a zero-order-hold input, as an avatar's generator receives it each frame);
-        with ``|k| lambda_max(L) dt`` well below 1 this differs from coupling inside
-        the stages by O(dt) per step.
+        for the others, at ``state`` (N, 2) (default: the current state), at the current
+        time and positions (zones).
         """
-        out = np.zeros_like(self.state)
+        state = self.state if state is None else state
+        out = np.zeros_like(state)
         if self.zone is not None:
             inside = self.zone.inside(self.positions)
             key = inside.tobytes()
             if self._zone_graph is None or self._zone_graph[0] != key:
                 self._zone_graph = (key, self.zone.graph(inside))
             lead = None if self.zone.drive is None else self.zone.drive.state(self.t)
-            out += self._zone_graph[1].force(self.state, lead, self.t)
+            out += self._zone_graph[1].force(state, lead, self.t)
         if self.coupling is not None:
             if self.leader is not None:
-                lead = self.state[self.leader]
+                lead = state[self.leader]
             else:
                 lead = None if self.drive is None else self.drive.state(self.t)
-            out[self.members] = self.coupling.force(self.state[self.members], lead, self.t)
+            out[self.members] = self.coupling.force(state[self.members], lead, self.t)
         return out
+
+    def oscillator_frequency(self) -> np.ndarray:
+        """Angular frequency (N,) of the first oscillators this step, rad/s."""
+        return self.omega
+
+    def first_oscillator_rhs(self, state: np.ndarray) -> np.ndarray:
+        """Time derivative (N, 2) of the coupled first oscillators at ``state`` (N, 2).
+
+        The oscillator (2.16 or 4.2) at :meth:`oscillator_frequency` plus
+        :meth:`coupling_term` at the same state: the system the crowd integrates (the
+        coupling is evaluated inside every RK4 stage) and the one the contraction
+        report of its scenario is stated for.
+        """
+        return self._rhs(state, self.oscillator_frequency(), self.coupling_term(state))
 
     def phases(self) -> np.ndarray:
         """First-oscillator phases (N,), radians, increasing along the cycle."""
@@ -344,7 +359,7 @@ class Crowd:
     def step(self) -> None:
         """Advance every avatar by ``dt``: styles, oscillators, headings, positions."""
         pairs = self._begin_step()
-        self.state = rk4_step(self._rhs, self.state, self.dt, self.omega, self.coupling_term())
+        self.state = rk4_step(self.first_oscillator_rhs, self.state, self.dt)
         self.navigator.step(self.positions, self.velocities, self.dt, 2 * np.pi / self.omega, pairs)
         self.velocities = self.navigator.velocities(self.positions, self._walking_speed(), pairs)
         self.positions = self.positions + self.dt * self.velocities
@@ -388,8 +403,12 @@ class Crowd:
             self.partner_inside.append(
                 np.ones(len(a), bool) if inside is None else inside[a] & inside[b]
             )
+        if self.following is not None:
+            self.gap_history.append(self.gap.copy())
         if len(self.sync_set) > 1:
             self.dispersion.append(float(angular_dispersion(self.phases()[self.sync_set])))
+        if self.leader is not None and len(self.members) > 1:
+            self.group_dispersion.append(float(angular_dispersion(self.phases()[self.members])))
 
     def frame(self) -> dict[str, np.ndarray]:
         """The current state as arrays: roots (N,3), headings, phases, states, angles, positions."""

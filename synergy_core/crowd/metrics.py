@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from synergy_core.crowd.crowd import Crowd
+from synergy_core.crowd.phase_metrics import decay_rate, leader_windows
 from synergy_core.crowd.scenario import FOLLOW_TOLERANCE_M, Scenario, couples_adjacency
 from synergy_core.dynamics.contraction import analyse
 from synergy_core.dynamics.convergence import sync_time as convergence_sync_time
@@ -38,8 +39,10 @@ def metrics(scenario: Scenario, crowd: Crowd) -> dict:
     (over the steps), min_column_gap_m, goals_reached (fraction of the avatars with a
     fixed goal that reached it; None without such goals; waypoints and moving goals
     do not count), contraction (the report of :func:`synergy_core.dynamics.contraction.analyse`),
-    contraction_bound_holds, expect and agrees (the measured outcome against the
-    scenario's stated prediction).
+    contraction_bound_holds, decay_rate_per_s (exponential rate of R after the couplings
+    start, :func:`~synergy_core.crowd.phase_metrics.decay_rate`), leader (windows of a
+    leader scenario, :func:`~synergy_core.crowd.phase_metrics.leader_windows`), expect
+    and agrees (the measured outcome against the scenario's stated prediction).
     """
     r = np.asarray(crowd.dispersion)
     t_sync = (
@@ -83,16 +86,29 @@ def metrics(scenario: Scenario, crowd: Crowd) -> dict:
         "goals_reached": float(crowd.reached()[has_goal].mean()) if has_goal.any() else None,
         "contraction": None if report is None else report.as_dict(),
         "contraction_bound_holds": bool(report is not None and report.holds),
+        "decay_rate_per_s": decay_rate(scenario, crowd) if c is not None else None,
+        "leader": leader_windows(scenario, crowd),
     }
     if crowd.partners is not None:
         out.update(partner_metrics(crowd))
     if crowd.following is not None:
-        out["following_gap_m"] = crowd.gap.tolist()
+        out["following_gap_m"] = following_gap(crowd).tolist()
         out["following_contracting"] = np.atleast_1d(crowd.following.coupling.contracting).tolist()
-        out["following_converged"] = bool(np.all(np.abs(crowd.gap) < FOLLOW_TOLERANCE_M))
+        out["following_converged"] = bool(
+            np.all(np.abs(out["following_gap_m"]) < FOLLOW_TOLERANCE_M)
+        )
     out["expect"] = {k: v for k, v in scenario.expect.items() if v is not None}
     out["agrees"] = agreement(out, scenario.expect)
     return out
+
+
+def following_gap(crowd: Crowd) -> np.ndarray:
+    """Each follower's gap (m) averaged over the last gait cycle of the run (a body's
+    root moves unevenly within a step, so the instant's gap swings by a decimetre)."""
+    if not crowd.gap_history:
+        return crowd.gap
+    steps = max(1, int(round(float(np.max(crowd.period_s)) / crowd.dt)))
+    return np.mean(crowd.gap_history[-steps:], axis=0)
 
 
 #: Partners count as in step when their phases differ by less than this, radians.
@@ -102,19 +118,23 @@ PARTNER_SYNC_RAD = 0.1
 def partner_metrics(crowd: Crowd) -> dict:
     """Re-synchronisation of partners on entering the zone (the folk dance's corridor).
 
-    For every entry of a partner pair into the zone after t = 0 (both inside), the
+    For every entry of a partner pair into the zone after t = 0 (both inside) after
+    which both stay inside for at least one gait cycle (the longest style period), the
     time until their phase difference falls below :data:`PARTNER_SYNC_RAD`, if that
-    happens before one of them leaves.
+    happens before one of them leaves. Shorter stays (a pair grazing the zone's edge)
+    are counted apart: no step is made in them.
 
     Returns
     -------
     dict
         ``partner_entries``, ``partner_phase_at_entry_rad`` (mean difference at entry),
-        ``partner_resynced_fraction``, ``partner_resync_s_median`` (None if none).
+        ``partner_resynced_fraction``, ``partner_resync_s_median`` (None if none),
+        ``partner_grazes`` (entries shorter than a gait cycle, not judged).
     """
     diff = np.asarray(crowd.partner_phase)  # (F, P)
     inside = np.asarray(crowd.partner_inside)
-    at_entry, times, resynced = [], [], 0
+    at_entry, times, resynced, grazes = [], [], 0, 0
+    cycle = int(round(float(np.max(crowd.period_s)) / crowd.dt))
     for p in range(diff.shape[1]):
         entries = np.flatnonzero(inside[1:, p] & ~inside[:-1, p]) + 1
         for e in entries:
@@ -122,6 +142,9 @@ def partner_metrics(crowd: Crowd) -> dict:
             end = e + (stay[0] if len(stay) else len(inside) - e)
             if end == len(inside):
                 continue  # still inside when the run ended: not judged
+            if end - e < cycle:
+                grazes += 1
+                continue
             at_entry.append(diff[e, p])
             ok = np.flatnonzero(diff[e:end, p] < PARTNER_SYNC_RAD)
             if len(ok):
@@ -133,6 +156,7 @@ def partner_metrics(crowd: Crowd) -> dict:
         "partner_phase_at_entry_rad": float(np.mean(at_entry)) if n else None,
         "partner_resynced_fraction": resynced / n if n else None,
         "partner_resync_s_median": float(np.median(times)) if times else None,
+        "partner_grazes": grazes,
     }
 
 
@@ -152,6 +176,13 @@ def agreement(result: dict, expect: dict) -> dict:
     if expect.get("partners_resync") is not None:
         f = result.get("partner_resynced_fraction")
         checks["partners_resync"] = (f is not None and f >= 0.9) == expect["partners_resync"]
+    if expect.get("decay_rate_below_per_s") is not None:
+        rate = result.get("decay_rate_per_s")
+        checks["decay_rate_below_per_s"] = rate is None or rate < expect["decay_rate_below_per_s"]
+    if expect.get("locks_onto_leader") is not None:
+        lead = result.get("leader")
+        locked = lead is not None and lead["locked"]
+        checks["locks_onto_leader"] = locked == expect["locks_onto_leader"]
     if expect.get("following_converges") is not None:
         checks["following_converges"] = (
             result.get("following_converged") == expect["following_converges"]

@@ -7,8 +7,12 @@ Every error names the file and the key. Keys (units in the names; defaults in
 brackets):
 
 * top level: ``name``, ``description``, ``duration_s``, ``fps`` [60],
-  ``record_fps`` [fps], ``seed`` [0], ``body`` ["walk-take:test": the gait cycles
-  of a dataset clip give joint angles; "none": roots, headings and phases only].
+  ``record_fps`` [fps], ``seed`` [0], ``body`` ["generator:quick": online-synthesised
+  walkers of a synergy model, "generator:MODEL" a model file or folder of ``synergy
+  learn``, "quick" a model learned from the default dataset; "replay:DATASET[:CLIP]":
+  the recorded gait cycles of a dataset replayed at the oscillator phase; "none":
+  roots, headings and phases only]. A group's ``style`` is a model style or a gait
+  label (straight, turn-left, turn-right, run, ...).
 * ``[oscillator]``: ``kind`` ["hopf" | "vdp"], ``zeta``, ``a`` [1, 1] (Van der Pol).
 * ``[[group]]``: ``name``; ``layout`` ["line" abreast | "grid" | "explicit"] with
   ``n``, ``spacing_m`` [1.5], ``columns``, ``stagger`` (grid), ``origin`` [x, z]
@@ -35,7 +39,9 @@ brackets):
 * ``[sync]``: ``threshold`` [0.05] on the angular dispersion R, ``hold_s`` [2].
 * ``[expect]``: ``synchronized`` with ``synchronized_within_s``,
   ``min_distance_m``, ``goals_reached``, ``following_converges``,
-  ``partners_resync``; :func:`agreement` checks the run against them.
+  ``partners_resync``, ``decay_rate_below_per_s`` (measured rate of R after the
+  couplings start), ``locks_onto_leader``; :func:`agreement` checks the run against
+  them.
 
 Running a scenario (:func:`run`) gives a :class:`synergy_core.crowd.crowd.CrowdRecord`
 and the metrics of :func:`metrics`; :func:`save` writes ``run.npz`` (what the
@@ -59,6 +65,10 @@ from synergy_core.crowd.navigation import NavigationParams
 from synergy_core.crowd.obstacles import Columns
 from synergy_core.dynamics.coupling import CouplingError, CouplingGraph, adjacency
 from synergy_core.errors import ConfigError
+
+#: The ``body`` of a scenario that names none: synthesised walkers of the quick model
+#: learned from the default dataset.
+DEFAULT_BODY = "generator:quick"
 
 #: Name of the single style of a scenario without a body (``body = "none"``); each
 #: group then gives its own ``period_s`` and ``speed_m_s``.
@@ -427,6 +437,10 @@ def load(path_or_name: str | Path) -> Scenario:
         "min_distance_m": expect.get("min_distance_m", float, None, _positive, "must be > 0"),
         "following_converges": expect.get("following_converges", bool, None),
         "partners_resync": expect.get("partners_resync", bool, None),
+        "decay_rate_below_per_s": expect.get(
+            "decay_rate_below_per_s", float, None, _positive, "must be a positive rate (1/s)"
+        ),
+        "locks_onto_leader": expect.get("locks_onto_leader", bool, None),
         "goals_reached": expect.get(
             "goals_reached", float, None, lambda v: 0 <= v <= 1, "must be a fraction in [0, 1]"
         ),
@@ -443,7 +457,7 @@ def load(path_or_name: str | Path) -> Scenario:
         fps=fps,
         record_fps=_record_fps(top, fps),
         seed=top.get("seed", int, 0),
-        body=top.get("body", str, "walk-take:test"),
+        body=top.get("body", str, DEFAULT_BODY),
         oscillator=osc.get(
             "kind", str, "hopf", lambda v: v in ("hopf", "vdp"), "must be 'hopf' or 'vdp'"
         ),

@@ -54,6 +54,31 @@ class LearningData:
     provenance: dict
 
 
+def style_provenance(table, by: str) -> dict:
+    """Gait label and recorded turning rate of each style of a matrix built ``by`` clip or style.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        A cycle table (:attr:`synergy_core.body.gait.CycleSet.table`).
+    by : {"clip", "style"}
+        How the matrix's styles were formed.
+
+    Returns
+    -------
+    dict
+        ``style_labels`` (style -> label: the clip's most frequent cycle label) and
+        ``turn_rate_deg_s`` (style -> mean turning rate of its cycles), JSON-safe.
+    """
+    groups = table.groupby(by, sort=False)
+    labels = groups["style"].agg(lambda s: s.value_counts().index[0])
+    turn = groups["turn_rate_deg_s"].mean()
+    return {
+        "style_labels": {str(k): str(v) for k, v in labels.items()},
+        "turn_rate_deg_s": {str(k): float(v) for k, v in turn.items()},
+    }
+
+
 def learning_data(dataset: str, T: int = 100, joint_map: dict | None = None) -> LearningData:
     """Load ``dataset`` and build its matrices.
 
@@ -105,5 +130,6 @@ def learning_data(dataset: str, T: int = 100, joint_map: dict | None = None) -> 
         "T": T,
         "cycles_per_style": {str(k): int(v) for k, v in counts.items()},
         "heldout_cycles": 0 if held is None else len(held.styles),
+        **style_provenance(cycles.table, "clip" if dataset == "deepmimic" else "style"),
     }
     return LearningData(matrix, held, one_shot, cycles.skeleton, provenance)

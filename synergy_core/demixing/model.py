@@ -28,6 +28,8 @@ FORMAT_VERSION = 2  # 2: the header's motion content is covered by "content_sha2
 #: Header keys that change the synthesised motion, covered by ``content_sha256``.
 _CONTENT_KEYS = ("arrays", "arrays_sha256", "method", "T", "styles", "dof_labels", "skeleton")
 METHODS = ("anechoic", "pca", "ica")
+#: Style labels of gait cycles (:func:`synergy_core.body.gait.label_style`).
+GAIT_LABELS = ("straight", "turn-left", "turn-right", "slow-crouched", "fast", "run")
 _ARRAYS = ("sources", "periodic", "means", "weights", "delays", "period_s")
 
 
@@ -106,6 +108,44 @@ class SynergyModel:
     @property
     def n_sources(self) -> int:
         return self.sources.shape[0]
+
+    @property
+    def style_labels(self) -> dict[str, str]:
+        """Gait label of each style that has one (``straight``, ``turn-left``, ``run``, ...).
+
+        The labels of the cycle table the model was learned from (provenance
+        ``style_labels``, written by :func:`synergy_core.demixing.learning.learning_data`);
+        a style named like a gait label (a model learned per label) is its own label.
+        """
+        stored = self.provenance.get("style_labels", {})
+        return {
+            s: str(stored[s]) if s in stored else s
+            for s in self.styles
+            if s in stored or s in GAIT_LABELS
+        }
+
+    def resolve_style(self, name: str) -> str:
+        """The model style for ``name``: a style of that name, or one labelled ``name``.
+
+        Of several styles with the label, the one whose recording turns least
+        (provenance ``turn_rate_deg_s``; the first on a tie or without rates).
+
+        Raises
+        ------
+        ModelError
+            Neither a style nor a label of the model; the message lists both.
+        """
+        if name in self.styles:
+            return name
+        labelled = [s for s, lab in self.style_labels.items() if lab == name]
+        if not labelled:
+            labels = sorted(set(self.style_labels.values()))
+            raise ModelError(
+                f"no style or gait label {name!r}; styles are {', '.join(self.styles)}"
+                f"; labels {', '.join(labels) or 'none'}"
+            )
+        rates = self.provenance.get("turn_rate_deg_s", {})
+        return min(labelled, key=lambda s: abs(float(rates.get(s, 0.0))))
 
     def style_index(self, name: str) -> int:
         """Index of style ``name``."""

@@ -64,5 +64,8 @@ def quick_model():
     cycles = gait.cycle_set({c: clips[c] for c in QUICK_CLIPS})
     matrix = StyleMatrix.from_cycle_set(cycles)
     est = fit_matrix(AnechoicDemixing(n_sources=3, n_restarts=1, random_state=0), matrix)
+    from synergy_core.demixing.learning import style_provenance
+
     provenance = {"dataset": "deepmimic", "clips": list(QUICK_CLIPS), "purpose": "benchmark"}
+    provenance.update(style_provenance(cycles.table, "style"))
     return SynergyModel.from_estimator(est, matrix, cycles.skeleton, "anechoic", provenance)

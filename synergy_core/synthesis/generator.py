@@ -30,8 +30,10 @@ from synergy_core.dynamics.primitives import (
 )
 from synergy_core.errors import SynergyError
 from synergy_core.synthesis.cycle_terms import HeadingFrameKinematics, _fine_cycle, gait_cycle_terms
+from synergy_core.synthesis.flight import BallisticFootPlanter
+from synergy_core.synthesis.heading import heading_bias
 from synergy_core.synthesis.morphing import blend_styles
-from synergy_core.synthesis.propagation import FootPlanter, rotate_y
+from synergy_core.synthesis.propagation import rotate_y
 
 #: Default one-shot joints: at least this share of the largest joint's weight energy.
 ONE_SHOT_SHARE = 0.25
@@ -88,6 +90,15 @@ class OnlineGenerator:
         or leg (found by joint-name rules) with the largest weight energy; on rigs
         without named limbs, the joints (not the root) holding at least
         ``ONE_SHOT_SHARE`` of the largest joint's weight energy.
+    correct_heading : bool
+        Remove each style's synthesis heading drift so that it turns at its recorded
+        rate (labelled turning styles) or walks straight (other labelled gait styles);
+        see :mod:`synergy_core.synthesis.heading`.
+
+    Notes
+    -----
+    The root is propagated by foot planting with a ballistic flight phase when no
+    foot is on the floor (:class:`~synergy_core.synthesis.flight.BallisticFootPlanter`).
     """
 
     def __init__(
@@ -105,6 +116,7 @@ class OnlineGenerator:
         headings: np.ndarray | None = None,
         one_shot_joints=None,
         kernels: str = "compiled",
+        correct_heading: bool = True,
     ):
         if kernels not in ("compiled", "array"):
             raise SynthesisError(f"kernels must be 'compiled' or 'array', got {kernels!r}")
@@ -153,7 +165,14 @@ class OnlineGenerator:
         self._one_shot_weights = np.zeros((N, D, n_o))  # masked w_io of the triggered style
         self._one_shot_shift = np.zeros((N, D, n_o))
         self._one_shot_rest = np.zeros((N, D, n_o))  # f_o at rest, subtracted: no jump
-        self.planter = FootPlanter(self.skeleton, N, positions, headings, kernels=kernels)
+        self.planter = BallisticFootPlanter(
+            self.skeleton, N, positions, headings, kernels=kernels, dt=self.dt
+        )
+        self._turn_bias = (
+            heading_bias(type(self), model, self.mapping, self.dt, self.k)
+            if correct_heading
+            else np.zeros(len(model.styles))
+        )
         self._kinematics = HeadingFrameKinematics(self.skeleton, self._dof_flat, kernels)
         self.angles = np.zeros((N, len(model.dof_labels)))
 
@@ -295,6 +314,11 @@ class OnlineGenerator:
         self._update_omega(idx, rescale=True)
 
     @property
+    def speed(self) -> np.ndarray:
+        """Gait-frequency factor of each avatar (:meth:`set_speed`), shape (N,)."""
+        return self._speed
+
+    @property
     def omega0(self) -> np.ndarray:
         """Eigenfrequency of each avatar's oscillators, rad/s, shape (N,)."""
         return self._omega0
@@ -406,16 +430,43 @@ class OnlineGenerator:
         self.load_state_dict(state)
 
     # -- the step --------------------------------------------------------------------------
-    def step(self, coupling: np.ndarray | None = None, noise: np.ndarray | None = None):
+    def first_oscillator_state(self, pacemaker: np.ndarray) -> np.ndarray:
+        """First-oscillator state ``(y, y')`` (N, 2) that follows a pacemaker's state.
+
+        The limit-cycle point at the pacemaker's phase (its polar angle as a fraction of
+        the cycle, 0 at the maximum of y), scaled by the pacemaker's radius: on its
+        limit cycle (r = 1) the avatar walks as the uncoupled generator does, a
+        deformed pacemaker cycle deforms the first oscillator's cycle the same way.
+
+        Parameters
+        ----------
+        pacemaker : ndarray, shape (N, 2)
+            States of Andronov-Hopf oscillators (2.16), limit cycle the unit circle.
+        """
+        radius = np.hypot(pacemaker[:, 0], pacemaker[:, 1])
+        phase = np.mod(np.arctan2(pacemaker[:, 1], pacemaker[:, 0]) / TWO_PI, 1.0)
+        return radius[:, None] * self._cycle_state(phase)
+
+    def step(
+        self,
+        coupling: np.ndarray | None = None,
+        noise: np.ndarray | None = None,
+        pacemaker: np.ndarray | None = None,
+    ):
         """Advance every avatar by ``dt``.
 
         Parameters
         ----------
         coupling : ndarray, shape (N,), optional
-            External term added to the acceleration of each avatar's first oscillator
-            (crowd coupling), rad/s^2.
+            External term added to the acceleration of each avatar's first oscillator,
+            rad/s^2.
         noise : ndarray, shape (N, n_periodic), optional
             Dynamic noise upsilon added to the oscillators' accelerations (4.8).
+        pacemaker : ndarray, shape (N, 2), optional
+            State of each avatar's pacemaker (a crowd's Hopf oscillator) at the end of
+            the step; the first oscillator is set to follow it
+            (:meth:`first_oscillator_state`) and the others follow the first through
+            the velocity coupling (4.9).
 
         Returns
         -------
@@ -442,6 +493,11 @@ class OnlineGenerator:
             self.osc = rk4_step(
                 van_der_pol, self.osc, self.dt, zeta, self.mapping.a, omega, self.k, force
             )
+        if pacemaker is not None:
+            self.osc[:, 0] = self.first_oscillator_state(pacemaker)
+        bias = self._turn_bias[self._style_a]
+        bias = bias + self._eta * (self._turn_bias[self._style_b] - bias)
+        self.planter.heading = self.planter.heading + bias * self._speed * self.dt
         if len(self.O):
             y = rk4_step(point_attractor, self.attractor, self.dt, self._u, self._pulse)
             self.attractor = np.clip(y, 0.0, 1.0)

@@ -215,11 +215,18 @@ class FootSkate:
     p95_m_s: float
 
 
+#: A foot whose lowest point is within this of the floor stands on it, metres.
+CONTACT_M = 0.02
+
+
 def foot_skate(positions: np.ndarray, skeleton: Skeleton, fps: float) -> FootSkate:
     """Horizontal speed of the stance foot's centre (DESIGN.md 4).
 
     At each frame the stance foot is the one whose lowest point (heel or toe) is
     lower; its centre (midway between heel and toe) is differenced to the next frame.
+    Frames in flight (running: the lowest point more than ``CONTACT_M`` above the
+    floor, the 1st percentile of the lowest point's height) are left out: no foot
+    stands, so none can skate.
 
     Parameters
     ----------
@@ -232,15 +239,17 @@ def foot_skate(positions: np.ndarray, skeleton: Skeleton, fps: float) -> FootSka
     Returns
     -------
     FootSkate
-        Mean and 95th percentile over the F - 1 frame pairs.
+        Mean and 95th percentile over the frame pairs that start on the floor.
     """
     feet = foot_points(skeleton)
     F = positions.shape[0]
     pts = positions[:, feet.reshape(-1)].reshape(F, 2, 2, 3)
     stance = pts[..., 1].min(axis=2).argmin(axis=1)
+    lowest = pts[..., 1].min(axis=(1, 2))
+    standing = lowest[:-1] - np.percentile(lowest, 1) <= CONTACT_M
     centre = pts.mean(axis=2)  # (F, 2, 3)
-    frames = np.arange(F - 1)
-    step = centre[frames + 1, stance[:-1]] - centre[frames, stance[:-1]]
+    frames = np.flatnonzero(standing)
+    step = centre[frames + 1, stance[frames]] - centre[frames, stance[frames]]
     speed = np.hypot(step[:, 0], step[:, 2]) * fps
     return FootSkate(float(speed.mean()), float(np.percentile(speed, 95)))
 

@@ -45,8 +45,16 @@ _ROLE_PATTERNS = {
 }
 
 
+#: Gait label of a role, looked up first (:meth:`SynergyModel.resolve_style`).
+_ROLE_LABELS = {"straight": "straight", "turn": "turn-left", "run": "run"}
+
+
 def pick_style(model, role: str) -> str:
-    """The model's style for a role ("straight", "turn", "run", "one-shot") by name rules."""
+    """The model's style for a role ("straight", "turn", "run", "one-shot"): the style
+    with the role's gait label, else by name rules."""
+    label = _ROLE_LABELS.get(role)
+    if label is not None and label in model.style_labels.values():
+        return model.resolve_style(label)
     for pat in _ROLE_PATTERNS[role]:
         for s in model.styles:
             if re.search(pat, s, re.IGNORECASE):
