@@ -43,6 +43,10 @@ def register(sub) -> None:
                    help="override a design value, e.g. timeline.fixation_s=0.3")
     r.set_defaults(func=_run)
 
+    from experiments.live.selftest import register as register_timing
+
+    register_timing(s)
+
     c = s.add_parser("check", help="validate a design; trials, duration, missing stimuli")
     c.add_argument("design", type=Path)
     c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
@@ -73,7 +77,10 @@ def _check(args) -> int:
     n = design.practice_trials + design.n_main_trials()
     print(f"{design.path}: valid ({design.response}, {len(design.conditions())} conditions)")
     print(f"trials: {n} ({design.practice_trials} practice + {design.n_main_trials()} main)")
-    if stimset is None:
+    if "live" in design.stimuli:
+        duration = design.stimuli["live"]["duration_s"]
+        print("stimuli: synthesised live during each trial")
+    elif stimset is None:
         from experiments.stimset import batch_toml
 
         raw, _ = batch_toml(design)

@@ -50,7 +50,7 @@ TABLES = {
     "participant": {"fields"},
     "display": {"refresh_hz", "refresh_tolerance", "width_cm", "distance_cm", "window",
                 "color", "photodiode", "photodiode_size_px", "stimulus_height_deg"},
-    "stimuli": {"manifest", "batch", "render", "factors", "styles", "design"},
+    "stimuli": {"manifest", "batch", "render", "factors", "styles", "design", "live"},
     "factors": None,  # any manifest column
     "instructions": {"text", "break_text", "end_text"},
     "practice": {"trials"},
@@ -378,8 +378,14 @@ def load(path: str | Path, overrides: dict | None = None) -> ExperimentDesign:
     if not isinstance(fields, dict):
         fail(path, "participant.fields", "must be a table of field = default or [choices]")
     stim = dict(raw.get("stimuli", {}))
-    if ("manifest" in stim) == ("batch" in stim):
-        fail(path, "stimuli", "give exactly one of manifest (a file) or batch (a stimulus design)")
+    sources = [k for k in ("manifest", "batch", "live") if k in stim]
+    if len(sources) != 1:
+        fail(path, "stimuli", "give exactly one of manifest (a file), batch (a stimulus "
+             "design) or live (walkers synthesised during the trial)")
+    if "live" in stim:
+        from experiments.live.design import check as check_live
+
+        stim["live"] = check_live(path, stim["live"], factors)
     for key in ("render", "factors", "styles", "design"):
         if not isinstance(stim.get(key, {}), dict):
             fail(path, f"stimuli.{key}", "must be a table")

@@ -112,6 +112,7 @@ class Display:
         self.last_flip = self.t_zero
         self.refresh = self._measure()
         self.D = self.refresh.interval_s
+        self.win.monitorFramePeriod = self.D  # live stimuli choose their synthesis step from it
         self.slider = None
 
     # -- flips -------------------------------------------------------------------------
@@ -192,7 +193,14 @@ class Display:
         target = self.predicted_flip()
         t0, k, flips = target, 0, []
         response, key_time, injected = None, None, False
+        live_keys, seen = list(getattr(stim, "interactive_keys", ())), set()
         while k * self.D < stim.duration_s:
+            if live_keys:  # late poll: a key is shown at the next flip (latency < 1.5 D)
+                from experiments.live.selftest import poll_keys
+
+                wait_until(target - stim.draw_lead_s, self.core.getTime)
+                for name, t_down in poll_keys(self.kb, live_keys, seen):
+                    stim.on_key(name, t_down, len(flips))
             stim.draw(len(flips), k * self.D)
             t = self.flip(target, stimulus=True)
             if not flips:

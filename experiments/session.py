@@ -189,6 +189,10 @@ class Session:
             cols += ["target_stimulus", "target_sha256", "target_side"]
         if self.design.response == "staircase":
             cols += ["staircase_intensity"]
+        if "live" in self.design.stimuli:
+            from experiments.live.design import columns as live_columns
+
+            cols += [c for c in live_columns(self.design.stimuli["live"]) if c not in cols]
         return cols
 
     def _rows_for(self, condition: dict) -> list[dict]:
@@ -356,6 +360,8 @@ class Session:
         rows = []
         duration = self.stimset.duration_s() if self.stimset else self.design.stimuli.get(
             "render", {}).get("duration_s", 2.0)  # fmt: skip
+        if "live" in self.design.stimuli:
+            duration = self.design.stimuli["live"]["duration_s"]
         presenter = SyntheticPresenter(self.design, duration)
         for plan in self.pending:
             if self.staircase is not None:
@@ -402,7 +408,13 @@ class Session:
         return rows
 
     def make_stimulus(self, plan: TrialPlan):
-        """The TrialStimulus of a plan: one video, or the forced-choice pair."""
+        """The TrialStimulus of a plan: one video, the forced-choice pair, or live walkers."""
+        if "live" in self.design.stimuli:
+            from experiments.live.design import live_stimulus
+
+            seed = self.design.order_seed(self.participant, self.session) + plan.trial.index
+            return live_stimulus(self.design.stimuli["live"], plan.condition, plan.intensity,
+                                 plan.target_side, seed)
         from experiments.stimulus import PairStimulus, VideoStimulus
 
         h = self.design.display["stimulus_height_deg"]

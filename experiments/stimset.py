@@ -126,8 +126,11 @@ def resolve(design: ExperimentDesign, generate: bool = True,
             models_dir: Path | None = None) -> StimulusSet | None:  # fmt: skip
     """The design's stimulus set; a batch set is generated when missing and ``generate``.
 
-    Returns None for a batch set that does not exist yet and ``generate`` is False.
+    Returns None for a batch set that does not exist yet and ``generate`` is False,
+    and for live stimuli.
     """
+    if "live" in design.stimuli:
+        return None
     if "manifest" in design.stimuli:
         path = design.path.parent / design.stimuli["manifest"]
         if not path.is_file():
@@ -167,6 +170,8 @@ def _generate(folder: Path, text: str) -> None:
 
 def check_factors(design: ExperimentDesign, stimset: StimulusSet | None) -> None:
     """Every design factor is a manifest column (or batch factor) holding every level."""
+    if "live" in design.stimuli:
+        return  # live factors are synthesis parameters, checked with the design
     if stimset is None:
         raw, _ = batch_toml(design)
         columns = {k: [str(v) for v in vs] for k, vs in raw.get("factors", {}).items()}
