@@ -130,17 +130,21 @@ class MorphedGenerator(OnlineGenerator):
 
     Parameters
     ----------
-    recorded : ndarray, shape (S, T, D)
-        Recorded mean cycle of every model style, radians.
+    recorded : ndarray, shape (S, T, D), optional
+        Recorded mean cycle of every model style, radians. Without it the generator
+        is the plain online synthesis (how the core builds one to calibrate its
+        heading correction).
     eta : float or ndarray, shape (N,)
         Morph weight of the synthesis, in [0, 1].
     *args, **kwargs
         As :class:`~synergy_core.synthesis.generator.OnlineGenerator`.
     """
 
-    def __init__(self, *args, recorded: np.ndarray, eta=1.0, **kwargs):
+    def __init__(self, *args, recorded: np.ndarray | None = None, eta=1.0, **kwargs):
         self._recorded = None
         super().__init__(*args, **kwargs)
+        if recorded is None:
+            return
         S, T, D = len(self.model.styles), self.model.T, len(self.model.dof_labels)
         recorded = np.asarray(recorded, float)
         if recorded.shape != (S, T, D):
@@ -166,7 +170,7 @@ class MorphedGenerator(OnlineGenerator):
 
     def joint_angles(self) -> np.ndarray:
         synth = super().joint_angles()
-        if self._recorded is None:  # during OnlineGenerator.__init__
+        if self._recorded is None:  # during OnlineGenerator.__init__, or no recording
             return synth
         eta = self.eta_recorded[:, None]
         return eta * synth + (1.0 - eta) * self.recorded_angles()
