@@ -12,7 +12,7 @@ anti-aliasing and camera) of the same walkers, side by side in one run:
   ``Scene``), pyrender's PBR shader and its colour-and-depth read-back.
 
 Each configuration is timed ``repeats`` times over ``frames`` frames after one warm-up
-frame; the median frame rate is reported.
+frame; the median frame rate and the median CPU time per frame are reported.
 """
 
 from __future__ import annotations
@@ -122,8 +122,10 @@ class NaiveRenderer:
 
 
 def time_renderer(kind: str, figures: Figures, width: int, height: int, look: Look,
-                  frames: int, repeats: int) -> float:  # fmt: skip
-    """Median frames per second of renderer ``kind`` ("ours" or "naive")."""
+                  frames: int, repeats: int) -> tuple[float, float]:  # fmt: skip
+    """Median frames per second of renderer ``kind`` ("ours" or "naive"), and the median
+    CPU time per frame in ms (``time.process_time``: this process's threads, the CPU
+    rasteriser's included; steadier than the frame rate on a shared machine)."""
     rig = CameraRig("follow", viewpoint=30.0, elevation_deg=20.0)
     poses = rig.poses(figures.positions, figures.fps, width, height)
     puppet = Puppet.from_rest(
@@ -140,16 +142,17 @@ def time_renderer(kind: str, figures: Figures, width: int, height: int, look: Lo
         )
     try:
         renderer.render(figures.positions[0], poses[0])
-        rates = []
+        rates, cpu_ms = [], []
         for r in range(repeats):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             for k in range(frames):
                 f = (1 + r * frames + k) % figures.n_frames
                 renderer.render(figures.positions[f], poses[f])
             rates.append(frames / (time.perf_counter() - t0))
+            cpu_ms.append((time.process_time() - c0) / frames * 1000.0)
     finally:
         renderer.close()
-    return float(np.median(rates))
+    return float(np.median(rates)), float(np.median(cpu_ms))
 
 
 def run_benchmark(
@@ -160,7 +163,7 @@ def run_benchmark(
 
     platform = select_platform()
     walker = load_figures("deepmimic:humanoid3d_walk")
-    look = Look(antialias=antialias, shading=shading)
+    look = Look(antialias=antialias, shading=shading, ground="plain")  # the naive one's floor
     result: dict = {
         "platform": platform,
         "antialias": antialias,
@@ -169,14 +172,17 @@ def run_benchmark(
         "repeats": repeats,
         "ours_fps": {},
         "naive_fps": {},
+        "ours_cpu_ms": {},
+        "naive_cpu_ms": {},
     }
     for n in AVATARS:
         crowd = crowd_of(walker, n)
         for w, h in SIZES:
             key = f"{n}_{w}x{h}"
             for kind in ("ours", "naive"):
-                fps = time_renderer(kind, crowd, w, h, look, frames, repeats)
+                fps, cpu = time_renderer(kind, crowd, w, h, look, frames, repeats)
                 result[f"{kind}_fps"][key] = round(fps, 2)
+                result[f"{kind}_cpu_ms"][key] = round(cpu, 1)
     for key in result["ours_fps"]:
         result[f"speedup_{key}"] = round(result["ours_fps"][key] / result["naive_fps"][key], 2)
     return result

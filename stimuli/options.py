@@ -13,14 +13,17 @@ and ``--distance`` (fixes the camera distance; otherwise the camera frames the c
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from stimuli.camera import CameraRig
-from stimuli.figures import Figures
+from stimuli.look import BODIES, GROUNDS, Look
 from stimuli.masks import KINDS
-from stimuli.render import BODIES, GROUNDS, Look
 from synergy_core.errors import SynergyError
+
+if TYPE_CHECKING:
+    from stimuli.figures import Figures
 
 #: Clips shorter than this (seconds) are one gait cycle for ``--fourier-out``.
 ONE_CYCLE_S = 2.0
@@ -126,6 +129,7 @@ def place_camera(rig: CameraRig, azimuth_deg: float | None, distance: float | No
 
 def on_treadmill(figures: Figures) -> tuple[Figures, np.ndarray]:
     """Figures walking in place and the belt offset (F, 3) of the ground."""
+    from stimuli.figures import Figures
     from stimuli.placement import treadmill
 
     positions, belt = treadmill(figures.positions)
@@ -139,6 +143,7 @@ def fourier_walker(figures: Figures, n_harmonics: int):
     a clip shorter than ``ONE_CYCLE_S`` is taken as one gait cycle (a DeepMimic clip, a
     synthesised cycle) and looped to three cycles first.
     """
+    from stimuli.figures import Figures
     from stimuli.fourier import encode
     from stimuli.placement import treadmill
     from stimuli.pointlight import estimate_period

@@ -90,10 +90,11 @@ class AvatarRenderer:
         crowd._bounds = np.asarray(bounds, float)
         self._scene.add(crowd)
         self._ground_nodes = []
-        if look.floor:
-            floor = floor_mesh(pyrender, bounds) if look.ground == "plain" else ground_mesh(
-                pyrender, bounds, GRID_TILE_M)  # fmt: skip
-            self._ground_nodes.append((self._scene.add(floor), 2.0 * GRID_TILE_M))
+        if look.floor and look.ground == "plain":
+            self._scene.add(floor_mesh(pyrender, bounds))
+        elif look.floor:
+            grid = ground_mesh(pyrender, bounds, GRID_TILE_M)
+            self._ground_nodes.append((self._scene.add(grid), 2.0 * GRID_TILE_M))
         things = None if layout is None else layout_mesh(pyrender, layout, look.colours)
         if things is not None:
             self._ground_nodes.append((self._scene.add(things), None))

@@ -1,7 +1,8 @@
 """What the walkers walk in: a tiled ground that shows depth, columns, goals, corridors.
 
-- Ground: a checkerboard of ``tile_m`` tiles (one mesh, per-vertex colours, drawn by the
-  same lean shader as the bodies), so distance and speed over the ground can be seen;
+- Ground: a checkerboard of ``tile_m`` tiles around the figures, plain beyond (one mesh,
+  per-vertex colours, drawn by the same lean shader as the bodies), so distance and speed
+  over the ground can be seen;
   on a treadmill it moves with the belt (:func:`stimuli.placement.treadmill`).
 - A scenario's layout (:class:`Layout`, from a scenario TOML or shipped name): its
   columns as cylinders standing on the floor, every avatar's goal as a disc in the
@@ -21,6 +22,7 @@ COLUMN_COLOUR = (0.72, 0.66, 0.58)
 ZONE_COLOUR = (0.05, 0.05, 0.16)
 COLUMN_HEIGHT_M = 3.0
 GOAL_RADIUS_M = 0.3
+FLOOR_COLOUR = (0.70, 0.705, 0.685)
 
 
 @dataclass(frozen=True)
@@ -95,21 +97,30 @@ def _quads(x0, x1, z0, z1, y: float) -> tuple[np.ndarray, np.ndarray]:
     return verts, faces
 
 
-def ground_mesh(pyrender, bounds: np.ndarray, tile_m: float = 1.0, margin_m: float = 25.0):
-    """Checkerboard floor at y = 0 under ``bounds`` (2, 3) plus ``margin_m``, whole tiles
-    aligned to multiples of ``2 tile_m`` (so a belt shift of ``2 tile_m`` looks the same)."""
+def ground_mesh(
+    pyrender, bounds: np.ndarray, tile_m: float = 1.0, grid_m: float = 8.0, margin_m: float = 25.0
+):
+    """Floor at y = 0 under ``bounds`` (2, 3): a checkerboard out to ``grid_m`` beyond them,
+    plain grey (``FLOOR_COLOUR``) from there out to ``margin_m``, as one mesh without overlap
+    (one draw call, every floor pixel shaded once; far tiles would only add edges and
+    moire). Tiles are aligned to multiples of ``2 tile_m``, so a belt shift of ``2 tile_m``
+    looks the same."""
     period = 2.0 * tile_m
-    lo = np.floor((bounds[0, [0, 2]] - margin_m) / period) * period
-    hi = np.ceil((bounds[1, [0, 2]] + margin_m) / period) * period
-    ix = np.arange(lo[0], hi[0], tile_m)
-    iz = np.arange(lo[1], hi[1], tile_m)
-    gx, gz = np.meshgrid(ix, iz, indexing="ij")
+    lo = np.floor((bounds[0, [0, 2]] - grid_m) / period) * period
+    hi = np.ceil((bounds[1, [0, 2]] + grid_m) / period) * period
+    gx, gz = np.meshgrid(np.arange(lo[0], hi[0], tile_m), np.arange(lo[1], hi[1], tile_m),
+                         indexing="ij")  # fmt: skip
     gx, gz = gx.ravel(), gz.ravel()
-    verts, faces = _quads(gx, gx + tile_m, gz, gz + tile_m, 0.0)
     parity = (np.round(gx / tile_m) + np.round(gz / tile_m)).astype(int) % 2
-    colours = np.repeat(np.asarray(GROUND_COLOURS)[parity], 4, axis=0)
+    (x0, z0), (x1, z1) = lo - margin_m, hi + margin_m
+    # the plain border: four quads around the tiled square
+    bx0, bx1 = [x0, x0, x0, hi[0]], [x1, x1, lo[0], x1]
+    bz0, bz1 = [z0, hi[1], lo[1], lo[1]], [lo[1], z1, hi[1], hi[1]]
+    verts, faces = _quads(np.concatenate([gx, bx0]), np.concatenate([gx + tile_m, bx1]),
+                          np.concatenate([gz, bz0]), np.concatenate([gz + tile_m, bz1]), 0.0)
+    colours = np.concatenate([np.asarray(GROUND_COLOURS)[parity], np.tile(FLOOR_COLOUR, (4, 1))])
     normals = np.tile([0.0, 1.0, 0.0], (len(verts), 1))
-    return _mesh(pyrender, verts, normals, colours, faces)
+    return _mesh(pyrender, verts, normals, np.repeat(colours, 4, axis=0), faces)
 
 
 def layout_mesh(pyrender, layout: Layout, palette, segments: int = 24):
