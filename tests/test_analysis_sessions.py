@@ -263,3 +263,10 @@ def test_main_job_mode_reports_what_it_cannot_analyse(sessions, tmp_path):
     assert "every trial was excluded" in (tmp_path / "report.html").read_text()
     trials = pd.read_csv(tmp_path / "trials.csv")
     assert trials["excluded"].all()
+
+
+def test_package_level_reader(sessions):
+    import analysis
+
+    assert analysis.load_sessions is load_sessions
+    assert len(analysis.load_sessions(sessions["choice"])) > 0
