@@ -45,8 +45,11 @@ def model_file(tmp_path_factory):
     return path.with_suffix(".json")
 
 
-def _session(design: str, out: Path, *sets: str) -> tuple[list[dict], list[dict], dict]:
-    """Run a shortened shipped design; its trial rows, frame rows and sidecar."""
+def _session(design: str, out: Path, *sets: str, keys: bool = False):
+    """Run a shortened shipped design; its trial rows, frame rows and sidecar.
+
+    ``keys``: xdotool types the space bar every 0.3 s while the session runs.
+    """
     text = (ROOT / "experiments" / design).read_text()
     short = out / design
     for many in ("repeats = 4", "repeats = 3"):
@@ -58,8 +61,17 @@ def _session(design: str, out: Path, *sets: str) -> tuple[list[dict], list[dict]
             "--set", "timeline.response_window_s=1.5"]  # fmt: skip
     for s in sets:
         args += ["--set", s]
-    done = subprocess.run([sys.executable, "-c", RUN, *args], capture_output=True, text=True,
-                          timeout=300)  # fmt: skip
+    typist = None
+    if keys:
+        typist = subprocess.Popen(["xdotool"] + ["sleep", "0.3", "key", "space"] * 200,
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    try:
+        done = subprocess.run([sys.executable, "-c", RUN, *args], capture_output=True,
+                              text=True, timeout=300)  # fmt: skip
+    finally:
+        if typist is not None:
+            typist.kill()
+            typist.wait()
     assert done.returncode == 0, done.stdout + done.stderr
     beh = next((out / "sub-01" / "ses-1" / "beh").glob("*_beh.tsv"))
     frames = beh.with_name(beh.name.replace("_beh.tsv", "_frames.tsv"))
@@ -95,7 +107,9 @@ def test_which_recorded_live_staircase(xvfb_display, model_file, tmp_path):  # n
 
 
 def test_crowd_synchrony_below_and_above_the_bound(xvfb_display, tmp_path):  # noqa: F811
-    rows, frames, sidecar = _session("crowd-synchrony.toml", tmp_path)
+    """With the space bar typed during the session: the perturbation is logged with its
+    key time, the refresh that first shows it and the latency."""
+    rows, frames, sidecar = _session("crowd-synchrony.toml", tmp_path, keys=True)
     assert len(rows) == 4 and {r["response"] for r in rows} <= {"yes", "no"}
     _check_time_locked(rows, frames, sidecar)
     for r in rows:  # three walkers all-to-all: k > 1/3 (DESIGN.md 6)
@@ -104,7 +118,12 @@ def test_crowd_synchrony_below_and_above_the_bound(xvfb_display, tmp_path):  # n
         assert r["coupling_vs_bound"] == r["coupling"]
         k_over_bound = 3.0 if r["coupling"] == "above" else 0.3
         assert float(r["coupling_k"]) == pytest.approx(k_over_bound / 3)
-    assert set(r["key"] for r in rows) == {"n/a"}  # the simulated observer presses no key
+    pressed = [r for r in rows if r["key"] == "space"]
+    assert pressed  # keys typed during a stimulus reached the stimulus
+    D_ms = 1e3 * sidecar["Display"]["refresh_interval_s"]
+    for r in pressed:
+        assert r["effect_frame"] == r["key_frame"]  # shown from the next refresh on
+        assert 0 < float(r["input_latency_ms"]) < 1.5 * D_ms + 20.0  # + input delay
 
 
 def test_crowd_naturalness_ratings(xvfb_display, tmp_path):  # noqa: F811
