@@ -1,5 +1,6 @@
-"""Joint maps of every common rig: real files of five conventions, renamed real takes for
-rigs with no public file, and the geometry rules on meaningless joint names."""
+"""Joint maps of every common rig: real files of six conventions (four of them walking),
+renamed real takes for rigs with no public file, and the geometry rules on meaningless
+joint names."""
 
 from __future__ import annotations
 
@@ -11,7 +12,8 @@ import pytest
 from synergy_core.body.anatomy import CORE_ROLES, _strip, name_roles, split_side
 from synergy_core.body.gait import cycle_table
 from synergy_core.body.jointmap import attach_roles
-from synergy_core.body.markers import point_light_set
+from synergy_core.body.markers import LEG_MARKERS, POINT_LIGHT_MARKERS, point_light_set
+from synergy_core.errors import SynergyError
 from synergy_core.io.datasets import load_motions
 
 # (dataset, clip, frames used) of real files from registry packages
@@ -19,11 +21,13 @@ REAL = {
     "deepmimic": ("deepmimic", "walker/0walk_forward", None),
     "long take": ("walk-take", "test", 1800),
     "CMU ASF/AMC": ("asf-amc", "test", None),
+    "Plug-in Gait C3D": ("plug-in-gait", "dynamic", None),
     "Mixamo BVH": ("bvh-rigs", "test_freebvh", None),
     "mocapbank BVH": ("bvh-rigs", "test_mocapbank", None),
     "standing take": ("walk-take", "test3", 600),
 }
-WALKING = ("deepmimic", "long take", "CMU ASF/AMC")
+WALKING = ("deepmimic", "long take", "CMU ASF/AMC", "Plug-in Gait C3D")
+LEGS_ONLY = ("Plug-in Gait C3D",)  # a lower-body marker set: no arms, no head
 
 
 @pytest.fixture(scope="module")
@@ -42,12 +46,17 @@ def _joints(motion) -> dict[str, str]:
 @pytest.mark.parametrize("label", list(REAL))
 def test_real_rig_maps_by_name_and_point_lights(real, label):
     motion = real[label]
+    legs_only = label in LEGS_ONLY
     roles = motion.skeleton.roles
-    assert all(roles[r][1] == "name" for r in CORE_ROLES), roles
+    body = [r for r in CORE_ROLES if not legs_only or r in LEG_MARKERS]
+    assert all(roles[r][1] == "name" for r in body), roles
     markers = point_light_set(motion.skeleton).markers(motion)
+    assert markers.labels == (LEG_MARKERS if legs_only else tuple(POINT_LIGHT_MARKERS))
     pos = markers.positions
-    head, ankles = pos[:, 0], pos[:, [11, 12]]
-    assert np.median(head[:, 1] - ankles[..., 1].min(axis=1)) > 0.9  # head high above the feet
+    top = pos[:, markers.labels.index("left_hip" if legs_only else "head")]
+    ankles = pos[:, [markers.labels.index(f"{s}_ankle") for s in ("left", "right")]]
+    # head (hips) high above the feet
+    assert np.median(top[:, 1] - ankles[..., 1].min(axis=1)) > (0.7 if legs_only else 0.9)
     left = markers.labels.index("left_hip")
     right = markers.labels.index("right_hip")
     width = np.linalg.norm(pos[:, left] - pos[:, right], axis=-1)
@@ -61,6 +70,19 @@ def test_real_walking_reaches_gait_cycles(real, label):
     assert table["period_s"].between(0.7, 2.0).all()
     assert table["speed_m_s"].between(0.3, 2.0).all()
     assert table["knee_flexion_min_deg"].between(0.0, 40.0).all()
+
+
+def test_gait_lab_trial_has_one_stride_per_foot(real):
+    trial = real["Plug-in Gait C3D"]
+    for side, start in (("right", 0.24), ("left", 0.80)):
+        table = cycle_table({"c3d": trial}, side=side)
+        assert len(table) == 1
+        np.testing.assert_allclose(table["start_s"], start, atol=0.02)
+        np.testing.assert_allclose(table["period_s"], 1.115, atol=0.02)
+        np.testing.assert_allclose(table["speed_m_s"], 1.21, atol=0.03)
+    # cut before the left foot's second strike: the right stride stands alone, no gait
+    with pytest.raises(SynergyError, match="no gait cycle"):
+        cycle_table({"c3d": trial.slice(0, 170)})
 
 
 def test_asf_amc_walk_is_slow_straight_walking(real):

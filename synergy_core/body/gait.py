@@ -220,7 +220,9 @@ def detect_cycles(
     and ``P`` the period in frames; frame indices past the end wrap around.
     For a take, cycles whose period lies outside [min_period_s, max_period_s] or in
     which the other foot does not strike exactly once are dropped (starts, stops,
-    standing), and so are isolated cycles (walking bouts need at least two) and
+    standing), and so are isolated cycles (walking bouts need at least two; a clip
+    whose only cycle the other foot's only cycle overlaps is a gait-lab walkway trial,
+    one stride per foot, and keeps it) and
     stretches that are not walking or running: slower than
     ``MIN_SPEED_M_S`` or pelvis lower than ``MIN_UPRIGHT`` leg lengths above the feet;
     a cyclic clip must also travel ``MIN_PROGRESS`` of its path along the heading with
@@ -238,13 +240,35 @@ def detect_cycles(
             return []
         P = _period_frames(motion, dof_angles(motion, positions=p, headings=h))
         return [(int(np.argmax(z[:P])), int(np.argmax(z[:P])) + P)]
+    cycles = _walking_cycles(motion, p, h, z, z_other, min_period_s, max_period_s)
+    other = _walking_cycles(motion, p, h, z_other, z, min_period_s, max_period_s)
+    # keep walking bouts of at least two consecutive cycles (a single step, as in a
+    # punch or a kick, is no gait); a gait-lab walkway trial has one stride per foot:
+    # the clip's only cycle is kept when the other foot's only cycle overlaps it
+    if len(cycles) == 1 and len(other) == 1:
+        (a, b), (c, d) = cycles[0], other[0]
+        return cycles if c < b and a < d else []
+    starts = {a for a, _ in cycles}
+    stops = {b for _, b in cycles}
+    return [(a, b) for a, b in cycles if a in stops or b in starts]
+
+
+def _walking_cycles(
+    motion: Motion,
+    p: np.ndarray,
+    h: np.ndarray,
+    z: np.ndarray,
+    z_other: np.ndarray,
+    min_period_s: float,
+    max_period_s: float,
+) -> list[tuple[int, int]]:
+    """Heel strike to heel strike of the foot with Zeni signal ``z`` (F,) whose period
+    lies in [min_period_s, max_period_s] s, in which the other foot (``z_other``)
+    strikes exactly once, while walking or running (see :func:`detect_cycles`)."""
     fps = motion.fps
-    strikes, _ = find_peaks(z, distance=max(1, int(0.8 * min_period_s * fps)), prominence=0.05)
-    other_strikes, _ = find_peaks(
-        z_other,
-        distance=max(1, int(0.8 * min_period_s * fps)),
-        prominence=0.05,
-    )
+    distance = max(1, int(0.8 * min_period_s * fps))
+    strikes, _ = find_peaks(z, distance=distance, prominence=0.05)
+    other_strikes, _ = find_peaks(z_other, distance=distance, prominence=0.05)
     cycles = []
     for a, b in zip(strikes[:-1], strikes[1:], strict=True):
         period = (b - a) / fps
@@ -255,11 +279,7 @@ def detect_cycles(
         walking = speed >= MIN_SPEED_M_S and _upright(motion, p, a, b)
         if min_period_s <= period <= max_period_s and n_other == 1 and walking:
             cycles.append((int(a), int(b)))
-    # keep walking bouts of at least two consecutive cycles (a single step, as in a
-    # punch or a kick, is no gait)
-    starts = {a for a, _ in cycles}
-    stops = {b for _, b in cycles}
-    return [(a, b) for a, b in cycles if a in stops or b in starts]
+    return cycles
 
 
 def _resample(values: np.ndarray, start: int, stop: int, T: int, cyclic_period: int | None):

@@ -28,6 +28,9 @@ POINT_LIGHT_MARKERS: dict[str, tuple[str, str | None]] = {
         for side in ("left", "right")
     },
 }
+# the markers of a lower-body rig (a gait lab's legs-only marker set): hips, knees, ankles
+LEG_MARKERS = tuple(f"{side}_{part}" for part in ("hip", "knee", "ankle")
+                    for side in ("left", "right"))
 # a marker whose own joint has no recognisable name sits at the distal end of the
 # segment before it: e.g. a rig whose forearm ends in an End Site has its wrist there
 _DISTAL_OF = {"wrist": "elbow", "elbow": "shoulder", "ankle": "knee", "knee": "hip"}
@@ -150,8 +153,24 @@ class MarkerSet:
         )
 
 
+def _legs_only(skeleton: Skeleton, found: dict[str, int | None]) -> bool:
+    """Whether the rig is a pelvis with two mapped legs and nothing else: every joint but
+    the root lies in the subtree of a hip, and every leg marker is mapped."""
+    if any(found[label] is None for label in LEG_MARKERS):
+        return False
+    legs, todo = set(), [found["left_hip"], found["right_hip"]]
+    while todo:
+        j = todo.pop()
+        legs.add(j)
+        todo.extend(int(c) for c in skeleton.children(j))
+    return legs | {0} == set(range(skeleton.n_joints))
+
+
 def point_light_set(skeleton: Skeleton, overrides: dict[str, str] | None = None) -> MarkerSet:
     """The 13-marker point-light set (head, shoulders, elbows, wrists, hips, knees, ankles).
+
+    A lower-body rig (a pelvis and two legs only, as from a gait lab's legs-only marker
+    set) gets the six leg markers (:data:`LEG_MARKERS`).
 
     Each marker is mapped to a joint by the name rules of :mod:`synergy_core.body.anatomy`
     (DeepMimic ``left_knee``, BVH ``LeftLeg``, Blender ``shin.L``, ...). A marker whose
@@ -196,14 +215,17 @@ def point_light_set(skeleton: Skeleton, overrides: dict[str, str] | None = None)
             if len(children) == 1:
                 found[label] = int(children[0])
     missing = [label for label, j in found.items() if j is None]
+    if missing and _legs_only(skeleton, found):
+        found = {label: j for label, j in found.items() if label in LEG_MARKERS}
+        missing = []
     if missing:
         raise MarkerError(
             f"point-light set: could not map marker(s) {', '.join(missing)} to joints of this "
             f"rig (joints: {', '.join(skeleton.names)}); pass overrides={{marker: joint}}"
         )
-    joints = np.array([found[label] for label in POINT_LIGHT_MARKERS], dtype=int)
+    joints = np.array(list(found.values()), dtype=int)
     return MarkerSet(
-        labels=tuple(POINT_LIGHT_MARKERS),
+        labels=tuple(found),
         joints=joints,
         joint_names=tuple(skeleton.names[j] for j in joints),
     )

@@ -6,7 +6,8 @@ Rules (all from the tree and bone lengths, plus joint positions for directions):
    joint, always following the child with the longest reach) have the same number of
    bones of matching lengths (within 20 % or 2 cm) and reach at least 0.3 m. The two
    largest disjoint pairs are the legs and the arms; the legs are the pair whose branch
-   joint is an ancestor of the other's (they branch nearer the root).
+   joint is an ancestor of the other's (they branch nearer the root). A root with one
+   pair and nothing else is a lower-body rig: legs, no arms.
 2. In a leg chain the thigh and shank are the two consecutive bones of largest summed
    length: hip, knee and ankle are the joints at their ends, the toe the next joint;
    the heel is a child of the ankle, off the chain, behind it.
@@ -113,6 +114,8 @@ def _legs_and_arms(tree: _Tree):
         return any(tree.in_subtree(x, y) or tree.in_subtree(y, x) for x in q[1:] for y in r[1:])
 
     second = next((q for q in pairs[1:] if not inside(q, first)), None)
+    if second is None and first[0] == 0 and set(tree.children[0]) == set(first[1:]):
+        return first, None  # a pelvis and two legs (a gait lab's lower-body model)
     if second is None:
         raise RigGeometryError("only one mirror pair of limbs; expected legs and arms")
     if tree.is_ancestor(second[0], first[0]):
@@ -169,14 +172,13 @@ def geometry_roles(skeleton: Skeleton, positions: np.ndarray | None = None) -> d
     Raises
     ------
     RigGeometryError
-        When no legs and arms are found.
+        When no legs and arms (or, on a root with two limbs only, no legs) are found.
     """
     tree = _Tree(skeleton)
     P = rest_positions(skeleton) if positions is None else np.asarray(positions, float)
-    (_, la, lb), (arms_at, aa, ab) = _legs_and_arms(tree)
+    (_, la, lb), arms = _legs_and_arms(tree)
     leg_a, leg_b = _leg(tree, la), _leg(tree, lb)
     thigh = float(np.mean([tree.length[leg_a["knee"]], tree.length[leg_b["knee"]]]))
-    arm_a, arm_b = _arm(tree, aa, thigh), _arm(tree, ab, thigh)
     down = np.mean([_unit(np.mean(P[:, leg["ankle"]] - P[:, leg["hip"]], axis=0))
                     for leg in (leg_a, leg_b)], axis=0)
     up = _unit(-down)
@@ -192,17 +194,24 @@ def geometry_roles(skeleton: Skeleton, positions: np.ndarray | None = None) -> d
     left_leg, right_leg = (leg_a, leg_b) if a_is_left else (leg_b, leg_a)
     left_dir = lateral if a_is_left else -lateral
     forward = forward_if_a_left if a_is_left else -forward_if_a_left
-    arm_side = np.mean(P[:, arm_a["shoulder"]] - P[:, arm_b["shoulder"]], axis=0) @ left_dir
-    left_arm, right_arm = (arm_a, arm_b) if arm_side >= 0 else (arm_b, arm_a)
     roles: dict[str, int] = {"pelvis": 0}
-    for side, leg, arm in (("left", left_leg, left_arm), ("right", right_leg, right_arm)):
-        for part, j in {**leg, **arm}.items():
+    for side, leg in (("left", left_leg), ("right", right_leg)):
+        for part, j in leg.items():
             roles[f"{side}_{part}"] = j
         ankle = leg["ankle"]
         behind = [k for k in tree.children[ankle] if k != leg.get("toe")
                   and float(np.mean(P[:, k] - P[:, ankle], axis=0) @ forward) < 0]
         if behind:
             roles[f"{side}_heel"] = behind[0]
+    if arms is None:
+        return {"roles": roles, "up": up, "forward": _unit(forward)}
+    arms_at, aa, ab = arms
+    arm_a, arm_b = _arm(tree, aa, thigh), _arm(tree, ab, thigh)
+    arm_side = np.mean(P[:, arm_a["shoulder"]] - P[:, arm_b["shoulder"]], axis=0) @ left_dir
+    for side, arm in zip(("left", "right"), (arm_a, arm_b) if arm_side >= 0 else (arm_b, arm_a),
+                         strict=True):
+        for part, j in arm.items():
+            roles[f"{side}_{part}"] = j
     arm_tops = {aa, ab}
     necks = [k for k in tree.children[arms_at] if k not in arm_tops]
     if necks:

@@ -222,8 +222,13 @@ def load_dataset(name: str = DEFAULT_DATASET, clips: list[str] | None = None) ->
     Returns
     -------
     dict
-        Clip name -> Motion, in the order of ``datasets.toml``.
+        Clip name -> Motion, in the order of ``datasets.toml`` (a C3D dataset's Plug-in Gait
+        markers as joint centres, :func:`synergy_core.io.plugingait.markers_to_motion`).
     """
+    from dataclasses import replace
+
+    from synergy_core.io.c3d import read_c3d
+    from synergy_core.io.plugingait import markers_to_motion
     from synergy_core.io.readers import read_motion
 
     s = spec(name)
@@ -233,7 +238,10 @@ def load_dataset(name: str = DEFAULT_DATASET, clips: list[str] | None = None) ->
         clip = clip_name(member)
         if (clips is not None and clip not in clips) or member.lower().endswith(".asf"):
             continue  # an ASF file is the skeleton of the AMC motions beside it
-        motion = read_motion(path, format=s.format, name=clip)
+        if s.format == "c3d":  # Plug-in Gait markers -> joint-centre motion
+            motion = markers_to_motion(replace(read_c3d(path), name=clip))
+        else:
+            motion = read_motion(path, format=s.format, name=clip)
         motion.provenance.update(dataset=name, licence=s.licence, package=s.requirement)
         out[clip] = motion
     if clips is not None:
