@@ -6,6 +6,13 @@ experiment``, ``manifest.csv`` of stimulus sets, ``rates.csv`` of ``synergy conv
 project. ``load_sessions(PATH)`` gives every session under a folder as one tidy table.
 """
 
-from analysis.io import load_sessions
-
 __all__ = ["load_sessions"]
+
+
+def __getattr__(name: str):
+    # PEP 562: pandas loads with the first use, not with ``synergy --help`` (analysis.cli).
+    if name == "load_sessions":
+        from analysis.io import load_sessions
+
+        return load_sessions
+    raise AttributeError(f"module 'analysis' has no attribute {name!r}")

@@ -21,6 +21,12 @@ import numpy as np
 
 from synergy_core.errors import ConfigError, SynergyError
 
+#: Largest crowd simulation rate, Hz, and scenario duration, seconds (one day): here, not in
+#: ``synergy_core.crowd.scenario``, so ``synergy simulate --duration`` is checked by a parser
+#: that does not import the crowd package.
+MAX_FPS = 1000.0
+MAX_DURATION_S = 86400.0
+
 
 class Table:
     """A TOML table with the file and key path for error messages."""

@@ -21,16 +21,17 @@ import argparse
 import importlib.util
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from synergy_core.atomic import atomic_path
 from synergy_core.config import option
 from synergy_core.dynamics.convergence import ConvergenceError, run
 from synergy_core.dynamics.coupling import TOPOLOGIES
-from synergy_core.dynamics.sweep import SweepResult, slopes, sweep
-from synergy_core.dynamics.thesis_examples import thesis_examples
+
+if TYPE_CHECKING:  # pandas loads with the command, not with the parser
+    from synergy_core.dynamics.sweep import SweepResult
 
 
 def parse_ints(text: str) -> list[int]:
@@ -151,6 +152,10 @@ def write_figures(result: SweepResult, out: Path) -> list[Path]:
 
 
 def _examples(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from synergy_core.dynamics.thesis_examples import thesis_examples
+
     duration = 40.0 if args.duration is None else args.duration
     table = thesis_examples(n_sims=args.n_sims, duration_s=duration, period_s=args.period,
                             seed=args.seed)
@@ -167,6 +172,10 @@ def _examples(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from synergy_core.dynamics.sweep import SweepResult, slopes, sweep
+
     if args.thesis_examples:
         return _examples(args)
     run_kwargs = {"period_s": args.period}

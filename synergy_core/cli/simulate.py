@@ -8,8 +8,7 @@ import warnings
 from pathlib import Path
 
 from synergy_core.cli.progress import Progress
-from synergy_core.config import option
-from synergy_core.crowd.scenario import MAX_DURATION_S
+from synergy_core.config import MAX_DURATION_S, option
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -59,7 +59,7 @@ from pathlib import Path
 
 import numpy as np
 
-from synergy_core.config import Table
+from synergy_core.config import MAX_DURATION_S, MAX_FPS, Table
 from synergy_core.crowd.events import Perturbation
 from synergy_core.crowd.navigation import NavigationParams
 from synergy_core.crowd.obstacles import Columns
@@ -97,11 +97,6 @@ def _record_fps(top: Table, fps: float) -> float:
 
 def _duration(x) -> bool:
     return _positive(x) and x <= MAX_DURATION_S
-
-
-#: Largest simulation rate, Hz, and scenario duration, seconds (one day).
-MAX_FPS = 1000.0
-MAX_DURATION_S = 86400.0
 
 
 @dataclass
