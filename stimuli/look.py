@@ -86,6 +86,8 @@ class Look:
     mask : {"scrambled", "random"}, optional
         Noise mask (``stimuli.masks``) of ``mask_dots`` dots in a region ``mask_scale``
         times the walkers' box.
+    occlusion : bool
+        Hide marker dots behind the walker's own body (``stimuli.occlusion``).
     """
 
     mode: str = "avatar"
@@ -110,6 +112,7 @@ class Look:
     mask: str | None = None
     mask_dots: int = 50
     mask_scale: float = 2.0
+    occlusion: bool = False
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:

@@ -5,6 +5,7 @@ direction relative to the viewer), ``--lifetime FRAMES --dots N`` (limited-lifet
 dots, :mod:`stimuli.lifetime`), ``--mask scrambled|random --mask-dots N`` (noise masks,
 :mod:`stimuli.masks`), ``--monitor MONITOR.toml`` with ``--dot-deg`` and
 ``--dot-luminance`` (visual angle and luminance, :mod:`stimuli.monitor`),
+``--occlusion`` (dots hidden behind the body, :mod:`stimuli.occlusion`),
 ``--fourier-out FILE`` (Troje's Fourier walker, :mod:`stimuli.fourier`), ``--body``,
 ``--ground``, ``--scenario`` (columns, goals and corridors drawn, :mod:`stimuli.scene`)
 and ``--distance`` (fixes the camera distance; otherwise the camera frames the crowd).
@@ -47,6 +48,8 @@ def add_options(r) -> None:
     r.add_argument("--mask-dots", type=int, default=50, metavar="N", help="mask dots (50)")
     r.add_argument("--mask-scale", type=float, default=2.0,
                    help="mask region relative to the walker's box (2.0)")
+    r.add_argument("--occlusion", action="store_true",
+                   help="hide point-light dots behind the walker's own body")
     r.add_argument("--monitor", metavar="MONITOR.toml", help="monitor for sizes in degrees")
     r.add_argument("--dot-deg", type=float, metavar="DEG",
                    help="dot diameter in degrees of visual angle (needs --monitor)")
@@ -79,6 +82,7 @@ def configure(args, figures: Figures, look: Look, rig: CameraRig):
         "--mask": args.mask,
         "--dot-deg": args.dot_deg,
         "--dot-luminance": args.dot_luminance,
+        "--occlusion": args.occlusion or None,
     }
     for flag, value in pointlight_only.items():
         if value is not None and look.mode != "pointlight":
@@ -87,7 +91,8 @@ def configure(args, figures: Figures, look: Look, rig: CameraRig):
         raise OptionError("--dot-deg and --dot-luminance need --monitor MONITOR.toml")
     changes: dict = {"body": args.body, "ground": args.ground, "n_dots": args.dots,
                      "lifetime_frames": args.lifetime, "mask": args.mask,
-                     "mask_dots": args.mask_dots, "mask_scale": args.mask_scale}  # fmt: skip
+                     "mask_dots": args.mask_dots, "mask_scale": args.mask_scale,
+                     "occlusion": args.occlusion}  # fmt: skip
     if args.monitor is not None:
         from stimuli.monitor import load_monitor
 

@@ -325,6 +325,7 @@ def point_light_dots(
     seed: int = 0,
     period_s: float | None = None,
     frames: np.ndarray | None = None,
+    eyes: np.ndarray | None = None,
 ) -> np.ndarray:
     """World positions of every dot of a point-light display (walkers and mask).
 
@@ -343,6 +344,8 @@ def point_light_dots(
         Gait period for phase scrambling.
     frames : ndarray of int, optional
         Frames to return (default all).
+    eyes : ndarray, shape (len(frames), 3), optional
+        Camera positions, for ``look.occlusion`` (marker dots behind the body are NaN).
 
     Returns
     -------
@@ -358,6 +361,16 @@ def point_light_dots(
     markers = apply_condition(raw, look.condition, rng, figures.fps, period_s)
     if look.lifetime_frames is None:
         dots = markers[frames]
+        if look.occlusion and eyes is not None:
+            from stimuli.occlusion import body_capsules, occluded
+
+            marker_set = point_light_set(figures.skeleton())
+            on = [j for m, j in zip(marker_set.labels, marker_set.joints, strict=True)
+                  if look.markers is None or m in look.markers]  # fmt: skip
+            bones, radii = body_capsules(figures)
+            joints = figures.positions[frames]
+            hide = occluded(dots, joints, np.array(on), bones, radii, eyes)
+            dots = np.where(hide[..., None], np.nan, dots)
     else:
         labels = point_light_set(figures.skeleton()).labels
         labels = tuple(m for m in labels if look.markers is None or m in look.markers)
@@ -406,7 +419,7 @@ def render_frames(
     poses = rig.poses(figures.positions, figures.fps, width, height)
     lens = rig.lens(figures.positions, figures.fps, width, height)
     if look.mode == "pointlight":
-        dots = point_light_dots(figures, look, seed, period_s)
+        dots = point_light_dots(figures, look, seed, period_s, eyes=poses[:, :3, 3])
         pixels = project(dots, poses, lens, width, height)
         level = (look.dot_level,) * 3
         for f in range(figures.n_frames):

@@ -232,3 +232,20 @@ def test_fourier_round_trip_and_error_table(tmp_path, labels):
     frames = list(render_frames(played, CameraRig("fixed", viewpoint="side"), W, H,
                                 Look(mode="pointlight", dot_radius_px=1.5)))  # fmt: skip
     assert len(_blobs(frames[0])[0]) >= 10
+
+
+def test_occlusion_hides_far_side_dots_in_a_side_view(walk):
+    look = Look(mode="pointlight", dot_radius_px=1.5, occlusion=True)
+    rig = CameraRig("fixed", viewpoint="side", elevation_deg=0.0, framing="fit")
+    dots = point_light_dots(walk, look, eyes=rig.poses(walk.positions, walk.fps, W, H)[:, :3, 3])
+    hidden = np.isnan(dots[..., 0])  # (F, 13)
+    assert 0.2 < hidden.any(axis=1).mean() and hidden.sum(axis=1).max() <= 6
+    eye = rig.poses(walk.positions, walk.fps, W, H)[0, :3, 3]
+    markers = point_light_markers(walk)[:, 0]
+    root = np.linalg.norm(walk.positions[:, 0, :1] - eye, axis=-1)
+    far = np.linalg.norm(markers - eye, axis=-1) > root
+    assert far[hidden].mean() > 0.8  # mostly the far side (a near hip behind the near arm)
+    frames = list(render_frames(walk, rig, W, H, look))
+    plain = list(render_frames(walk, rig, W, H, Look(mode="pointlight", dot_radius_px=1.5)))
+    f = int(np.argmax(hidden.sum(axis=1)))
+    assert (frames[f][..., 0] > 128).sum() < (plain[f][..., 0] > 128).sum()
