@@ -62,8 +62,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="MODEL",
         help="PCA model for the table (default: the pca model in the MODEL folder)",
     )
-    p.add_argument("--dataset", default="deepmimic", metavar="NAME_OR_PATH",
-                   help="dataset (or file or folder of one's own files) of the original cycles")
+    p.add_argument("--dataset", default=None, metavar="NAME_OR_PATH",
+                   help="dataset (or file or folder of one's own files) of the original cycles "
+                   "(default: the one the model was learned from)")
     add_joint_map_option(p)
     p.set_defaults(func=_run)
 
@@ -174,7 +175,11 @@ def _reconstruction(args, model, style: str):
     from synergy_core.demixing.datamatrix import StyleMatrix
     from synergy_core.demixing.learning import learning_data
     from synergy_core.io.datasets import load_motions
-    from synergy_core.synthesis.reconstruction import heldout_clip_model, reconstruction_table
+    from synergy_core.synthesis.reconstruction import (
+        heldout_clip_model,
+        heldout_cycle_models,
+        reconstruction_table,
+    )
 
     if args.pca_model:
         pca = load_model(args.pca_model, "pca")
@@ -184,6 +189,8 @@ def _reconstruction(args, model, style: str):
         pca = None
     # the gait matrix that synergy learn fits (one mean cycle per style); for a model
     # whose styles are gait labels of its own clips, their mean cycle per label
+    # the original cycles come from the data the model was learned from, unless named
+    args.dataset = args.dataset or model.provenance.get("dataset", "deepmimic")
     data = learning_data(args.dataset, T=model.T, joint_map=joint_map_of(args))
     matrix, heldout_clip = data.gait, None
     if style in matrix.styles and style in data.provenance["clips"] and len(matrix.styles) > 1:
@@ -205,11 +212,7 @@ def _reconstruction(args, model, style: str):
     cols = [index[lab] for lab in model.dof_labels]
     original = matrix.trials[matrix.style_index(style)][:, cols]
     held = data.heldout_cycles
-    cycles = [] if held is None else [
-        held.trials[i][:, cols]
-        for i, name in enumerate(held.styles)
-        if name.rpartition("#")[0] == style
-    ]
+    cycles = [] if held is None else heldout_cycle_models(model, held, style)
     return reconstruction_table(
         original, style, model, pca, heldout_clip=heldout_clip, heldout_cycles=cycles
     )

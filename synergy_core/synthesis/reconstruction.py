@@ -13,8 +13,9 @@ For the straight walk, the unexplained variance ``100 * ||X - O||_F^2 / ||X - me
 each evaluated (column ``evaluation``) on the cycles the model was fitted to
 (``in-sample``), on a clip left out of the fit (``held-out-clip``: the sources are
 re-fitted without the clip, then the clip's style parameters against the fixed
-sources) and, on a long take, on cycles left out of the fit (``held-out-cycle``:
-the learned style against each unseen cycle of it, mean over the cycles).
+sources) and, on a long take, on cycles left out of the fit (``held-out-cycle``: each
+unseen cycle's style parameters fitted against the model's sources, as the learn
+comparison's held-out cycles; mean over the cycles).
 """
 
 from __future__ import annotations
@@ -170,8 +171,9 @@ def reconstruction_table(
     heldout_clip : SynergyModel, optional
         Sources re-fitted without the style's clip, the clip's style fitted against
         them (:func:`heldout_clip_model`): the held-out-clip rows.
-    heldout_cycles : list of ndarray (T, D), optional
-        Cycles of the style the model did not see: the held-out-cycle rows.
+    heldout_cycles : list of (ndarray (T, D), SynergyModel), optional
+        Cycles of the style the model did not see, each with its style fitted against
+        the model's sources (:func:`heldout_cycle_models`): the held-out-cycle rows.
 
     Returns
     -------
@@ -182,8 +184,6 @@ def reconstruction_table(
     cases = [("anechoic", anechoic, "in-sample", [original])]
     if heldout_clip is not None:
         cases.append(("anechoic", heldout_clip, "held-out-clip", [original]))
-    if heldout_cycles:
-        cases.append(("anechoic", anechoic, "held-out-cycle", list(heldout_cycles)))
     if pca is not None:
         cases.append(("pca", pca, "in-sample", [original]))
     for kind, model, evaluation, originals in cases:
@@ -198,6 +198,16 @@ def reconstruction_table(
         offline = model.reconstruct(style)
         rows.append(_row(f"offline {kind}", model, evaluation, originals, offline, False))
         rows.append(_row(f"online {label}", model, evaluation, originals, online, True))
+    if heldout_cycles:
+        offline, online = [], []
+        for X, fitted in heldout_cycles:
+            mapping = SynergyMapping().fit(fitted.sources, fitted.periodic)
+            offline.append(unexplained_variance_pct(X, fitted.reconstruct(style)))
+            on = online_cycle(fitted, style, dt, mapping=mapping)
+            online.append(unexplained_variance_pct(X, align_phase(on, X)))
+        label = sources_label(anechoic)
+        rows.append(("offline anechoic", label, "held-out-cycle", float(np.mean(offline))))
+        rows.append(("online oscillators + SVR", label, "held-out-cycle", float(np.mean(online))))
     return pd.DataFrame(rows, columns=COLUMNS)
 
 
@@ -222,7 +232,6 @@ def heldout_clip_model(model, data, style: str, n_restarts: int = 1, random_stat
     """
     from synergy_core.demixing.anechoic import AnechoicDemixing
     from synergy_core.demixing.evaluation import fit_matrix
-    from synergy_core.demixing.model import SynergyModel
 
     gait = data.gait
     train = gait.subset([s for s in gait.styles if s != style])
@@ -236,21 +245,66 @@ def heldout_clip_model(model, data, style: str, n_restarts: int = 1, random_stat
     )
     fit_matrix(est, train)
     held = gait.subset([style])
+    provenance = {"held_out_clip": style, "restarts": n_restarts}
+    return row_model(est, held, model.skeleton, provenance)
+
+
+def row_model(est, held, skeleton, provenance: dict):
+    """A one-style SynergyModel: ``held``'s trial fitted against ``est``'s fixed sources.
+
+    Parameters
+    ----------
+    est : AnechoicDemixing
+        Fitted (or carrying ``sources_`` and ``periodic_``).
+    held : StyleMatrix
+        One trial (T, D).
+    """
+    from synergy_core.demixing.model import SynergyModel
+
     fit = est.fit_rows(held.X[held.active])
-    D, n = len(held.dof_labels), model.n_sources
+    D, n = len(held.dof_labels), est.sources_.shape[0]
     weights, delays = np.zeros((D, n)), np.zeros((D, n))
     weights[held.active], delays[held.active] = fit.weights, fit.delays
     return SynergyModel(
         sources=est.sources_,
         periodic=est.periodic_,
-        styles=[style],
+        styles=list(held.styles),
         dof_labels=held.dof_labels,
         means=held.X.mean(axis=1)[None],
         weights=weights[None],
         delays=delays[None],
         period_s=held.period_s,
-        skeleton=model.skeleton,
-        T=model.T,
+        skeleton=skeleton,
+        T=held.T,
         method="anechoic",
-        provenance={"held_out_clip": style, "restarts": n_restarts},
+        provenance=provenance,
     )
+
+
+def heldout_cycle_models(model, cycles, style: str) -> list:
+    """Each unseen cycle of ``style`` fitted against ``model``'s fixed sources.
+
+    Parameters
+    ----------
+    cycles : StyleMatrix
+        Single cycles named ``"<style>#<index>"`` (the held-out cycles of the learning data).
+
+    Returns
+    -------
+    list of (ndarray (T, D), SynergyModel)
+        The cycle in the model's DOF order and its one-style model named ``style``.
+    """
+    from synergy_core.demixing.anechoic import AnechoicDemixing
+    from synergy_core.demixing.datamatrix import StyleMatrix
+
+    est = AnechoicDemixing(model.n_sources, periodic=model.periodic.tolist())
+    est.sources_, est.periodic_ = model.sources, model.periodic
+    index = [cycles.dof_labels.index(lab) for lab in model.dof_labels]
+    out = []
+    for i, name in enumerate(cycles.styles):
+        if name.rpartition("#")[0] != style:
+            continue
+        trial = cycles.trials[i][:, index]
+        one = StyleMatrix(trial[None], [style], list(model.dof_labels), cycles.period_s[i : i + 1])
+        out.append((trial, row_model(est, one, model.skeleton, {"held_out_cycle": name})))
+    return out
