@@ -266,11 +266,12 @@ def _refuse_foreign_rows(out_dir: Path, specs: dict[str, str], design: Design) -
 
 
 def _remove_stale_temporaries(out_dir: Path, cells: list[Cell], suffix: str) -> None:
-    """Delete temporaries an interrupted run left (``.NAME.*`` beside each target)."""
+    """Delete temporaries an interrupted run left (``.NAME.*`` beside each target, and
+    the manifest's); called with the folder's batch lock held, so none is in use."""
     import shutil
 
-    for cell in cells:
-        for tmp in out_dir.glob(f".{cell.filename(suffix)}.*"):
+    for name in [*(c.filename(suffix) for c in cells), MANIFEST]:
+        for tmp in out_dir.glob(f".{name}.*"):
             shutil.rmtree(tmp) if tmp.is_dir() else tmp.unlink()
 
 

@@ -38,6 +38,12 @@ _busy = False
 def _raise_exit(signum: int, frame) -> None:
     if not _busy:  # idle, between tasks: nothing to clean up, and the way out through
         os._exit(128 + signum)  # multiprocessing's exit handlers can block on its pipes
+    # the SystemExit may land in a __del__ (e.g. a renderer's), where Python ignores it:
+    # no report of that, and a deadline after which the worker ends regardless
+    sys.unraisablehook = lambda unraisable: None
+    deadline = threading.Timer(GRACE_S, os._exit, (128 + signum,))
+    deadline.daemon = True
+    deadline.start()
     raise SystemExit(128 + signum)
 
 

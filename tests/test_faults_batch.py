@@ -208,7 +208,9 @@ def _no_process_left(pgid: int, within_s: float) -> None:
 def test_interrupted_batch_stops_within_seconds_and_keeps_what_it_finished(
     tmp_path, sig, to_group, jobs
 ):
-    design = _design(tmp_path, display="avatar")
+    reps = 1 if sig == signal.SIGKILL else 3  # enough cells that some are left to stop
+    design = _design(tmp_path, display="avatar", **{"seed = 3": f"seed = 3\nrepetitions = {reps}"})
+    n_cells = 6 * reps
     out = tmp_path / "out"
     proc = _start(design, out, jobs)
     _wait_for_rows(proc, out, 1)
@@ -232,7 +234,8 @@ def test_interrupted_batch_stops_within_seconds_and_keeps_what_it_finished(
     assert code == 130 and stopped_s < 10.0, (code, stopped_s, err)
     assert "Traceback" not in err and "interrupted" in err and "run the same command" in err
     listed = check_batch_folder(out)
-    assert 1 <= len(listed) < 6 and f"{len(listed)} of 6 files finished" in err
+    assert 1 <= len(listed) < n_cells, (len(listed), err)
+    assert f"{len(listed)} of {n_cells} files finished" in err, err
     for name in listed["path"]:
         assert read_video(out / name)[0].shape == (10, 32, 32, 3)
 
