@@ -24,6 +24,7 @@ from synergy_core.errors import ConfigError
 NOT_YET = {
     ("experiment run", "--simulate"), ("experiment simulate", "--participants"),
     ("experiment simulate", "--sessions"), ("experiment simulate", "--seed"),
+    ("experiment timing", "--refresh-hz"), ("experiment timing", "--seconds"),
     ("stimuli render", "--azimuth"), ("stimuli render", "--lifetime"),
     ("stimuli render", "--dots"), ("stimuli render", "--mask-dots"),
     ("stimuli render", "--mask-scale"), ("stimuli render", "--dot-deg"),
