@@ -120,9 +120,7 @@ def read_bvh(path: str | Path, units: str = "auto", repair: bool = False) -> Mot
     header = _decode(path, raw[: match.start()])
     motion_line = header.count("\n") + 1
     joints = _parse_hierarchy(path, header)
-    frames, frame_time, data_line, body = _parse_motion_header(
-        path, raw[match.end() :], motion_line
-    )
+    frames, frame_time, data_line, body = _parse_motion_header(path, raw, match.end(), motion_line)
     n_channels = sum(len(j.channels) for j in joints)
     values = _parse_frames(path, body, frames, n_channels, data_line)
     return _build_motion(path, joints, values, frame_time, units, repair)
@@ -247,9 +245,19 @@ def _end_site_name(parent: str, taken: set[str]) -> str:
     return name
 
 
-def _parse_motion_header(path: Path, rest: bytes, motion_line: int):
-    """``Frames:`` and ``Frame Time:`` lines; returns the frame data that follows."""
-    lines = rest.split(b"\n", 3)
+def _parse_motion_header(path: Path, raw: bytes, start: int, motion_line: int):
+    """``Frames:`` and ``Frame Time:`` lines after ``raw[start]``; returns the frame data
+    that follows as a view of ``raw`` (the long take's 10 MB are not copied)."""
+    lines, pos = [], start
+    while len(lines) < 3:
+        end = raw.find(b"\n", pos)
+        if end < 0:  # the file ends within these lines: no frame data
+            lines.append(raw[pos:])
+            break
+        lines.append(raw[pos:end])
+        pos = end + 1
+    else:
+        lines.append(memoryview(raw)[pos:])
     # lines[0] is the remainder of the MOTION line itself
     if lines[0].strip():
         raise DataFormatError(f"{path}, line {motion_line}: unexpected text after MOTION")
@@ -282,7 +290,8 @@ def _parse_motion_header(path: Path, rest: bytes, motion_line: int):
     return int(frames_tok), frame_time, motion_line + 3, body
 
 
-def _parse_frames(path: Path, body: bytes, frames: int, n_channels: int, first_line: int):
+def _parse_frames(path: Path, body: bytes | memoryview, frames: int, n_channels: int,
+                  first_line: int):  # fmt: skip
     """The frame lines as an array (frames, n_channels), checked line by line."""
     buf = np.frombuffer(body, dtype=np.uint8)
     if n_channels:
@@ -291,6 +300,7 @@ def _parse_frames(path: Path, body: bytes, frames: int, n_channels: int, first_l
         values, ok = parse_frames(buf, frames, n_channels)
         if ok:  # exact (strtod's doubles), every line complete, all finite
             return values
+    body = bytes(body)  # the checked reader below splits lines
     # Values per line, vectorised: a value starts where a separator byte (space or any
     # control byte; stray control bytes then fail to parse below) is followed by
     # another byte; the newline positions split the value starts into lines.
@@ -392,7 +402,7 @@ def _build_motion(path: Path, joints: list[_Joint], values: np.ndarray, frame_ti
     scale = UNIT_SCALES[units]
     offsets = offsets * scale
     F, J = values.shape[0], len(joints)
-    rotations = np.broadcast_to(np.eye(3), (F, J, 3, 3)).copy()
+    rotations = np.empty((F, J, 3, 3))  # every joint's rotation is written below
     root = np.broadcast_to(offsets[0], (F, 3)).copy()
     translations = None  # (F, J, 3), only for rigs with position channels below the root
     by_order: dict[str, tuple[list[int], list[list[int]]]] = {}  # order -> joints, columns
@@ -414,6 +424,8 @@ def _build_motion(path: Path, joints: list[_Joint], values: np.ndarray, frame_ti
             js, cols = by_order.setdefault(order, ([], []))
             js.append(j)
             cols.append(rot_cols)
+    turned = [j for js, _ in by_order.values() for j in js]
+    rotations[:, np.setdiff1d(np.arange(J), turned)] = np.eye(3)  # joints without rotation
     if by_order:
         rot = np.concatenate([np.ravel(c) for _, c in by_order.values()]).astype(int)
         check_angles(str(path), values[:, rot], 1.0 / frame_time, rot)

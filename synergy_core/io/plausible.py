@@ -41,7 +41,7 @@ def check_angles(
     ------
     DataFormatError
     """
-    bad = ~np.isfinite(degrees) | (np.abs(degrees) > MAX_ANGLE_DEG)
+    bad = ~(np.abs(degrees) <= MAX_ANGLE_DEG)  # NaN and inf compare False: one pass
     if bad.any():
         f, c = np.argwhere(bad)[0]
         column = c if columns is None else int(columns[c])
