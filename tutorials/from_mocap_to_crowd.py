@@ -45,7 +45,6 @@ def main(out: Path) -> None:
     model.save(out / "tutorial-model")
 
     # 3. Online synthesis: four walkers, their first oscillators coupled all-to-all.
-    from synergy_core.crowd.generator_crowd import GeneratorCrowd
     from synergy_core.dynamics.contraction import analyse
     from synergy_core.dynamics.convergence import angular_dispersion
     from synergy_core.dynamics.coupling import CouplingGraph
@@ -55,8 +54,7 @@ def main(out: Path) -> None:
     n, k, dt = 4, 1.0, 1 / 120
     print(analyse("all-to-all", n, k).as_dict()["holds"], "= contraction bound k*lambda2 > 1")
     rng = np.random.default_rng(1)
-    # a stiffer limit cycle than for single walkers keeps the stride while they couple
-    mapping = SynergyMapping(zeta_ratio=GeneratorCrowd.ZETA_RATIO)
+    mapping = SynergyMapping()
     mapping.fit(model.sources, model.periodic)
     start = np.stack([np.zeros(n), np.arange(n) * 1.5], axis=1)  # x, z (m): side by side
     walkers = OnlineGenerator(model, n, "straight", dt, mapping=mapping,

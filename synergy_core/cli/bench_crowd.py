@@ -72,7 +72,7 @@ def make_crowd(n: int, body: str = "none", seed: int = 0):
     from synergy_core.synthesis.generator import OnlineGenerator
 
     model = load_model(None)
-    mapping = SynergyMapping(zeta_ratio=GeneratorCrowd.ZETA_RATIO)
+    mapping = SynergyMapping()
     generator = OnlineGenerator(
         model, n, "straight", 1 / RATE_HZ, mapping=mapping.fit(model.sources, model.periodic),
         phase=phase0 / (2 * np.pi), positions=pos, headings=headings,
