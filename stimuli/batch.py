@@ -113,9 +113,9 @@ def _crowd_run(spec: str, duration_s: float) -> Figures:
 
     scen = sc.load(spec)
     crowd, record, _ = sc.run(scen, duration_s=duration_s)
-    if crowd.body is None:
+    sk = crowd.skeleton  # synthesised walkers or replayed cycles; None for body = "none"
+    if sk is None:
         raise BatchError(f"scenario {spec!r} has no body to render")
-    sk = crowd.body.skeleton
     return Figures(np.asarray(record.positions), sk.parents, sk.names, scen.record_fps)
 
 

@@ -25,7 +25,7 @@ def test_crowd_videos_show_every_walker(tmp_path):
     avatar, _ = read_video(result["avatar_mp4"])
     dots, _ = read_video(result["pointlight_mp4"])
     assert avatar.shape == dots.shape == (figures.n_frames, 192, 320, 3)
-    chest = figures.names.index("Spine1")
+    chest = figures.names.index("chest")  # the synthesised walkers have the DeepMimic rig
     markers = point_light_markers(figures)
     for f in (0, figures.n_frames // 2, figures.n_frames - 1):
         for n in range(3):
