@@ -31,6 +31,9 @@ def win():
     with virtual_display():
         from psychopy import monitors, visual
 
+        from experiments.live.draw import release_offscreen_context
+
+        release_offscreen_context()  # earlier tests in this process may have rendered with EGL
         mon = monitors.Monitor("test-live", width=WIDTH_CM, distance=DISTANCE_CM, autoLog=False)
         mon.setSizePix([W, H])
         window = visual.Window(size=(W, H), units="pix", monitor=mon, color=(-1, -1, -1),

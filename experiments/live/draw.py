@@ -170,17 +170,27 @@ def window_released(win):
     try:
         yield
     finally:
-        if os.environ.get("PYOPENGL_PLATFORM") == "egl":
-            from OpenGL import EGL
-
-            egl_display = EGL.eglGetCurrentDisplay()
-            if egl_display:
-                EGL.eglMakeCurrent(
-                    egl_display, EGL.EGL_NO_SURFACE, EGL.EGL_NO_SURFACE, EGL.EGL_NO_CONTEXT
-                )
+        release_offscreen_context()
         win.winHandle.switch_to()
         globalVars.currWindow = None
         win._setCurrent()
+
+
+def release_offscreen_context() -> None:
+    """Release an EGL context that pyrender left current on this thread.
+
+    A PsychoPy window (GLX) cannot be created or drawn while an EGL context is current
+    (``GLException: invalid operation``): call this before opening a window in a
+    process that has rendered offscreen, and after each offscreen render.
+    """
+    if os.environ.get("PYOPENGL_PLATFORM") == "egl":
+        from OpenGL import EGL
+
+        egl_display = EGL.eglGetCurrentDisplay()
+        if egl_display:
+            EGL.eglMakeCurrent(
+                egl_display, EGL.EGL_NO_SURFACE, EGL.EGL_NO_SURFACE, EGL.EGL_NO_CONTEXT
+            )
 
 
 def _avatar_parts(view: FieldView, skeleton, rest: np.ndarray, look):
