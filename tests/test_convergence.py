@@ -5,6 +5,7 @@ import pandas as pd
 import pytest
 from distributed import LocalCluster
 
+from synergy_core.crowd.phase_example import EXAMPLE_8, phase_example, thesis_crowd_examples
 from synergy_core.dynamics.convergence import (
     RATE_COLUMNS,
     ConvergenceError,
@@ -132,10 +133,18 @@ def test_sync_time_is_when_r_stays_below_the_threshold():
     assert np.isnan(sync_time(t, r, 0.005))
 
 
-def test_thesis_examples_agree_with_the_bound():
-    table = thesis_examples(n_sims=10, duration_s=40.0).set_index("example")
+def test_thesis_examples_agree_with_the_bound(tmp_path, capsys):
+    from synergy_core.cli import main
+
+    # the command measures examples 1-7 and example 8 read from its scenario file
+    assert main(["convergence", "--thesis-examples", "--n-sims", "10", "--out",
+                 str(tmp_path)]) == 0
+    table = pd.read_csv(tmp_path / "examples.csv", dtype={"example": str})
+    direct = thesis_examples(thesis_crowd_examples()[-1:], n_sims=10, duration_s=40.0)
+    assert list(direct.columns) == list(table.columns)
+    table = table.set_index("example")
     holds = table["bound_holds"]
-    assert list(holds[holds].index) == ["1", "4", "7", "8a", "8b"]
+    assert list(holds[holds].index) == ["1", "4", "7", "8"]
     # bound holds: synchronised within the run, every simulation
     assert table.loc[holds, "sync_time_s"].max() < 15.0
     assert (table.loc[holds, "synchronized_fraction"] == 1.0).all()
@@ -145,5 +154,8 @@ def test_thesis_examples_agree_with_the_bound():
     for name in ("3", "6"):
         assert np.isnan(table.loc[name, "sync_time_s"])
         assert table.loc[name, "synchronized_fraction"] == 0.0
-    # example 8: the group re-synchronises after the leader's and a member's perturbation
-    assert table.loc[["8a", "8b"], "resync_time_s"].notna().all()
+    # example 8, read from its scenario file: the leader (oscillator 0) and then member
+    # avatar 2 are perturbed, and everyone re-synchronises after the last perturbation
+    ex8 = phase_example(EXAMPLE_8, "8")
+    assert [(p[0], p[2]) for p in ex8.perturbations] == [(12.0, 0), (24.0, 2)]
+    assert np.isfinite(table.loc["8", "resync_time_s"])

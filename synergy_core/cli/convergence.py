@@ -154,11 +154,12 @@ def write_figures(result: SweepResult, out: Path) -> list[Path]:
 def _examples(args: argparse.Namespace) -> int:
     import pandas as pd
 
+    from synergy_core.crowd.phase_example import thesis_crowd_examples
     from synergy_core.dynamics.thesis_examples import thesis_examples
 
     duration = 40.0 if args.duration is None else args.duration
-    table = thesis_examples(n_sims=args.n_sims, duration_s=duration, period_s=args.period,
-                            seed=args.seed)
+    table = thesis_examples(thesis_crowd_examples(), n_sims=args.n_sims, duration_s=duration,
+                            period_s=args.period, seed=args.seed)
     with pd.option_context("display.width", 200, "display.max_columns", 20):
         print(table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     if args.out is not None:

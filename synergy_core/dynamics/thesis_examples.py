@@ -1,4 +1,8 @@
-"""The thesis's crowd examples 1-8 (6.1.1-6.1.3) as coupling graphs, measured."""
+"""The thesis's crowd examples (6.1.1-6.1.3) as coupling graphs, measured.
+
+Examples 1-7 are listed here; example 8 comes from its scenario file
+(:mod:`synergy_core.crowd.phase_example`) and is measured by the same :func:`thesis_examples`.
+"""
 
 from __future__ import annotations
 
@@ -39,10 +43,9 @@ class ThesisExample:
     perturbations: tuple[tuple[float, float, int, float], ...] = ()
 
 
-_ON_AT_5S = ((5.0, np.inf),)
-
-#: Examples 1-8 of the thesis. In 8 the avatars walk uncoupled for 5 s, then a 30 %
-#: frequency change for 2 s perturbs the leader (8a) or a group member (8b).
+#: Examples 1-7 of the thesis. Example 8 (leader, perturbations) is defined once, by its
+#: scenario file; :func:`synergy_core.crowd.phase_example.phase_example` reads it into a
+#: :class:`ThesisExample` (dynamics does not import crowd).
 THESIS_EXAMPLES = (
     ThesisExample("1", "all-to-all", 3, 0.334),
     ThesisExample("2", "all-to-all", 3, 0.111),
@@ -51,8 +54,6 @@ THESIS_EXAMPLES = (
     ThesisExample("5", "chain", 3, 0.333),
     ThesisExample("6", "all-to-all", 4, 0.01, 0.0, leader=True),
     ThesisExample("7", "all-to-all", 4, 0.01, 1.0, leader=True),
-    ThesisExample("8a", "all-to-all", 4, 0.2, 0.25, True, _ON_AT_5S, ((20.0, 22.0, 0, 0.3),)),
-    ThesisExample("8b", "all-to-all", 4, 0.2, 0.25, True, _ON_AT_5S, ((20.0, 22.0, 1, 0.3),)),
 )
 
 
@@ -87,7 +88,7 @@ def thesis_examples(
         ``rate_measured`` (fit of mean R after the couplings start),
         ``sync_time_s`` (from the start of the couplings until mean R stays below
         ``threshold`` up to the first perturbation or the end; NaN if never),
-        ``resync_time_s`` (the same after the end of the perturbation),
+        ``resync_time_s`` (the same after the end of the last perturbation),
         ``synchronized_fraction`` (simulations with final R < threshold),
         ``final_mean_R``.
     """
