@@ -11,6 +11,7 @@ and display (``stimuli.design``)::
     mask_dots = [50, 100]
     monitor = ["lab1.toml"]        # monitor description(s), relative to the design file
     dot_deg = [0.2, 0.4]           # dot diameter in degrees (0: render.dot_radius_px)
+    markers = ["13", "15"]         # marker set: 13, 15 (Troje's) or "label,label,..."
 
 and ``[render]`` takes ``fourier_out = true`` (a ``.bml`` Fourier walker beside every
 cell's file). Each factor is a manifest column; a level other than the default
@@ -23,6 +24,7 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
+from stimuli.limits import check_biomotion_level
 from synergy_core.errors import ConfigError
 
 #: Factor -> level used when the design does not cross it.
@@ -35,10 +37,12 @@ BIOMOTION_FACTORS: dict[str, object] = {
     "mask_dots": 50,
     "monitor": "none",
     "dot_deg": 0.0,
+    "markers": "13",
 }
-_POINTLIGHT_ONLY = ("lifetime", "mask", "dot_deg")
+_POINTLIGHT_ONLY = ("lifetime", "mask", "dot_deg", "markers")
 _SHORT = {"treadmill": "tread", "azimuth": "az", "lifetime": "life", "dots": "dots",
-          "mask": "mask", "mask_dots": "maskdots", "monitor": "mon", "dot_deg": "deg"}  # fmt: skip
+          "mask": "mask", "mask_dots": "maskdots", "monitor": "mon", "dot_deg": "deg",
+          "markers": "mk"}  # fmt: skip
 
 
 def _fail(path, key: str, problem: str):
@@ -58,7 +62,19 @@ def _ok(key: str, v) -> bool:
         "mask_dots": integer and v >= 1,
         "monitor": isinstance(v, str),
         "dot_deg": number and v >= 0,
+        "markers": isinstance(v, str) and _marker_spec(v),
     }[key]
+
+
+def _marker_spec(v: str) -> bool:
+    """Whether ``v`` names a marker set or known marker labels."""
+    from synergy_core.body.markers import MarkerError, marker_labels
+
+    try:
+        marker_labels(v)
+    except MarkerError:
+        return False
+    return True
 
 
 def biomotion_levels(path: Path, raw: dict, displays: list[str]) -> dict[str, list]:
@@ -79,6 +95,7 @@ def biomotion_levels(path: Path, raw: dict, displays: list[str]) -> dict[str, li
         if not isinstance(value, list) or not value:
             _fail(path, key, "must be a non-empty list")
         for v in value:
+            check_biomotion_level(path, key, v)
             if not _ok(key, v):
                 _fail(path, key, f"invalid level {v!r}")
         if len(set(map(repr, value))) != len(value):
@@ -111,6 +128,8 @@ def name_parts(levels: dict) -> list[str]:
     for k, v in changed(levels).items():
         if k == "monitor":
             v = Path(str(v)).stem
+        if k == "markers":
+            v = str(v).replace(",", "-").replace(" ", "")
         parts.append(_SHORT[k] if v is True else f"{_SHORT[k]}{v:g}" if isinstance(v, float)
                      else f"{_SHORT[k]}{v}")  # fmt: skip
     return parts
@@ -133,6 +152,10 @@ def apply_cell(design, cell, figures, look, rig, out_file: Path):
         changes.update(lifetime_frames=cell.lifetime, n_dots=cell.dots)
     if cell.mask != "none":
         changes.update(mask=cell.mask, mask_dots=cell.mask_dots)
+    if cell.markers != "13":
+        from synergy_core.body.markers import marker_labels
+
+        changes["markers"] = marker_labels(cell.markers)
     if cell.dot_deg:
         from stimuli.monitor import load_monitor
 

@@ -78,7 +78,8 @@ def register(sub) -> None:
     r.add_argument("--orthographic", action="store_true", help="orthographic projection")
     r.add_argument("--dot-radius", type=_range("dot_radius_px"), default=4.0,
                    help="point-light dot radius, px")  # fmt: skip
-    r.add_argument("--markers", help="comma-separated point-light markers (default all 13)")
+    r.add_argument("--markers", help="point-light marker set: 13 (default), 15 (Troje's: "
+                   "also neck and pelvis) or comma-separated marker labels")
     r.add_argument("--no-floor", action="store_true")
     r.add_argument("--shadows", action="store_true")
     r.add_argument("--antialias", choices=("msaa", "none"), default="msaa")
@@ -116,6 +117,7 @@ def _render(args) -> int:
     from stimuli.outputs import claim, exact_rate
     from stimuli.render import Look, render_frames
     from stimuli.video import write_video
+    from synergy_core.body.markers import marker_labels
 
     mp4 = Path(args.out).suffix.lower() == ".mp4"
     out = claim(args.out, args.force, folder=not mp4)
@@ -134,7 +136,7 @@ def _render(args) -> int:
         mode=args.mode,
         condition=args.condition,
         dot_radius_px=args.dot_radius,
-        markers=None if args.markers is None else tuple(args.markers.split(",")),
+        markers=None if args.markers is None else marker_labels(args.markers),
         floor=not args.no_floor,
         shadows=args.shadows,
         antialias=args.antialias,

@@ -105,6 +105,7 @@ class Cell:
     mask_dots: int = 50
     monitor: str = "none"
     dot_deg: float = 0.0
+    markers: str = "13"
 
     def factors(self) -> dict:
         return ({f: getattr(self, f) for f in FACTORS} | {"repetition": self.repetition}

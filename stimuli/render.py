@@ -299,24 +299,18 @@ def figure_bounds(positions: np.ndarray, radius_m: float) -> np.ndarray:
 def point_light_markers(figures: Figures, labels: tuple[str, ...] | None = None) -> np.ndarray:
     """Point-light marker trajectories (F, N, M, 3) of the standard marker set.
 
-    Markers (head, shoulders, elbows, wrists, hips, knees, ankles) come from
-    :func:`synergy_core.body.markers.point_light_set`, mapped to the rig by name rules;
-    ``labels`` keeps a subset, in the set's order.
+    Markers (head, shoulders, elbows, wrists, hips, knees, ankles; neck and pelvis of the
+    15-marker set when ``labels`` name them) come from
+    :func:`synergy_core.body.markers.point_light_selection`, mapped to the rig by name
+    rules; ``labels`` keeps a subset, in the set's order.
     """
-    from synergy_core.body.markers import point_light_set
+    from synergy_core.body.markers import MarkerError, point_light_selection
 
-    marker_set = point_light_set(figures.skeleton())
-    markers = marker_set.positions(figures.positions)
-    if labels is None:
-        return markers
-    unknown = sorted(set(labels) - set(marker_set.labels))
-    if unknown or not labels:
-        raise RenderError(
-            f"unknown point-light marker(s) {', '.join(unknown) or '(none given)'}; "
-            f"markers are {', '.join(marker_set.labels)}"
-        )
-    keep = [i for i, label in enumerate(marker_set.labels) if label in labels]
-    return markers[:, :, keep]
+    try:
+        selection = point_light_selection(figures.skeleton(), labels)
+    except MarkerError as err:
+        raise RenderError(str(err)) from None
+    return selection.positions(figures.positions)
 
 
 def point_light_dots(
@@ -353,7 +347,7 @@ def point_light_dots(
         Walker dots first (markers, or limited-lifetime dots, walker by walker), then
         the mask's dots.
     """
-    from synergy_core.body.markers import point_light_set
+    from synergy_core.body.markers import point_light_selection
 
     frames = np.arange(figures.n_frames) if frames is None else np.asarray(frames)
     rng = np.random.default_rng(seed)
@@ -364,16 +358,13 @@ def point_light_dots(
         if look.occlusion and eyes is not None:
             from stimuli.occlusion import body_capsules, occluded
 
-            marker_set = point_light_set(figures.skeleton())
-            on = [j for m, j in zip(marker_set.labels, marker_set.joints, strict=True)
-                  if look.markers is None or m in look.markers]  # fmt: skip
+            on = point_light_selection(figures.skeleton(), look.markers).joints
             bones, radii = body_capsules(figures)
             joints = figures.positions[frames]
-            hide = occluded(dots, joints, np.array(on), bones, radii, eyes)
+            hide = occluded(dots, joints, on, bones, radii, eyes)
             dots = np.where(hide[..., None], np.nan, dots)
     else:
-        labels = point_light_set(figures.skeleton()).labels
-        labels = tuple(m for m in labels if look.markers is None or m in look.markers)
+        labels = point_light_selection(figures.skeleton(), look.markers).labels
         life = LimitedLifetime(look.n_dots, look.lifetime_frames, seed)
         dots = life.positions(markers[frames], labels, frames)
     dots = dots.reshape(len(frames), -1, 3)

@@ -249,3 +249,39 @@ def test_occlusion_hides_far_side_dots_in_a_side_view(walk):
     plain = list(render_frames(walk, rig, W, H, Look(mode="pointlight", dot_radius_px=1.5)))
     f = int(np.argmax(hidden.sum(axis=1)))
     assert (frames[f][..., 0] > 128).sum() < (plain[f][..., 0] > 128).sum()
+
+
+def test_fifteen_marker_set_on_the_real_walk(tmp_path, walk):
+    """``--markers 15`` (Troje's 15): the 13 plus the neck between the shoulders and the
+    head and the pelvis between the hips; rendered as 15 separate dots in a front view;
+    the batch factor ``markers`` and the CLI name a bad set."""
+    from stimuli.biofactors import biomotion_levels
+    from synergy_core.body.markers import MARKER_SETS, MarkerError, marker_labels
+    from synergy_core.cli import build_parser
+
+    fifteen = marker_labels("15")
+    assert marker_labels("13") is None and fifteen == MARKER_SETS["15"] and len(fifteen) == 15
+    m15, m13 = point_light_markers(walk, fifteen)[:, 0], point_light_markers(walk)[:, 0]
+    assert m15.shape == (walk.n_frames, 15, 3)
+    keep = [i for i, label in enumerate(fifteen) if label not in ("neck", "pelvis")]
+    np.testing.assert_array_equal(m15[:, keep], m13)  # the 13 unchanged, in order
+    head, neck, pelvis = m15[:, 0], m15[:, 1], m15[:, 8]
+    shoulders, hips = m15[:, 2:4].mean(axis=1), m15[:, 9:11].mean(axis=1)
+    assert np.all((neck[:, 1] > shoulders[:, 1] - 0.05) & (neck[:, 1] < head[:, 1]))
+    assert np.all(np.linalg.norm(neck - shoulders, axis=1) < 0.15)
+    assert np.all(np.linalg.norm(pelvis - hips, axis=1) < 0.1)
+    assert marker_labels("head,neck,pelvis") == ("head", "neck", "pelvis")
+    with pytest.raises(MarkerError, match="tail"):
+        marker_labels("head,tail")
+    look = Look(mode="pointlight", dot_radius_px=1.0, markers=fifteen)
+    rig = CameraRig("fixed", viewpoint="front", framing="fit")
+    frame = next(render_frames(walk, rig, 2 * W, 2 * H, look))
+    assert len(_blobs(frame)[0]) == 15
+    assert point_light_dots(walk, look).shape == (walk.n_frames, 15, 3)
+    args = build_parser().parse_args(["stimuli", "render", "x.npz", "--out", "x.mp4",
+                                      "--markers", "15"])  # fmt: skip
+    assert marker_labels(args.markers) == fifteen
+    levels = biomotion_levels(tmp_path / "d.toml", {"markers": ["13", "15"]}, ["pointlight"])
+    assert levels["markers"] == ["13", "15"]
+    with pytest.raises(ConfigError, match=r"\[factors.markers\]"):
+        biomotion_levels(tmp_path / "d.toml", {"markers": ["16"]}, ["pointlight"])

@@ -123,10 +123,11 @@ def test_pixels_per_degree_and_dot_size(win):
     assert ppd == pytest.approx(expected, rel=1e-3)
 
     class OneMarker:
-        labels = ("head",)
+        def n_dots(self, n_walkers):
+            return n_walkers
 
-        def positions(self, joints):
-            return joints[:, :1]
+        def positions(self, joints, frame):
+            return joints[:, 0]
 
     view = FieldView(np.array([[-1.0, 0, -1], [1, 2, 1]]), size_deg=(10.0, 10.0))
     drawer = PointLightDrawer(win, view, OneMarker(), 1, dot_deg=1.0)
@@ -296,3 +297,107 @@ def test_trigger_and_steer_change_the_walker_from_the_next_step():
         h = [s.generator.planter.heading[0] for s in steer]
         heading.append(h[0] - h[1])
     assert heading[0] != 0 and abs(heading[-1]) > 0.2  # radians turned in 2 s
+
+
+def _live_dots(win, stim, n_frames, D):
+    """Window positions (degrees) of every dot of the first field, refresh by refresh."""
+    stim.prepare(win)
+    drawer = stim.drawers[0][1]
+    shown = []
+    for k in range(n_frames):
+        stim.draw(k, k * D)
+        shown.append(np.array(drawer.stim.xys, float))
+        win.flip()
+    stim.close()
+    return drawer, np.array(shown)
+
+
+def test_live_lifetime_dots_are_the_offline_dots(win, live_model):
+    """A live walker's limited-lifetime dots are ``point_light_dots``' for the same seed
+    and content frames: each lies on a limb and lives exactly L refreshes."""
+    from stimuli.figures import Figures
+    from stimuli.lifetime import LIMBS
+    from stimuli.look import Look
+    from stimuli.render import point_light_dots, point_light_markers
+
+    model, _ = live_model
+    D, L, n, F = 1 / 60, 4, 6, 40
+    look = Look(mode="pointlight", lifetime_frames=L, n_dots=n)
+    stim = LiveWalkerStimulus(model, duration_s=F * D, look=look, seed=5, interval_s=D,
+                              record=True)  # fmt: skip
+    drawer, shown = _live_dots(win, stim, F, D)
+    assert shown.shape == (F, n, 2)
+    trace = _by_time(stim.trace, D)
+    assert sorted(trace) == list(range(F))
+    skeleton = stim.synthesis.skeleton
+    figures = Figures(np.array([trace[k] for k in range(F)]), np.asarray(skeleton.parents),
+                      tuple(skeleton.names), 1 / D)  # fmt: skip
+    offline = point_light_dots(figures, look, seed=5)  # (F, n, 3)
+    np.testing.assert_allclose(shown, drawer.view.to_degrees(offline), atol=1e-9)
+    # on a limb: the dot is (1 - u) a + u b of one limb (a, b), u in [0, 1]
+    labels = ("head", *(f"{s}_{p}" for p in ("shoulder", "elbow", "wrist", "hip", "knee",
+                                              "ankle") for s in ("left", "right")))  # fmt: skip
+    markers = point_light_markers(figures)[:, 0]  # (F, 13, 3)
+    a = markers[:, [labels.index(p) for p, _ in LIMBS]]  # (F, 8, 3)
+    b = markers[:, [labels.index(q) for _, q in LIMBS]]
+    ab = b - a
+    u = np.einsum("fksx,fsx->fks", offline[:, :, None] - a[:, None], ab) / np.einsum(
+        "fsx,fsx->fs", ab, ab)[:, None]  # fmt: skip
+    u = np.clip(u, 0, 1)
+    nearest = a[:, None] + u[..., None] * ab[:, None]  # (F, n, 8, 3)
+    dist = np.linalg.norm(nearest - offline[:, :, None], axis=-1)
+    limb = dist.argmin(axis=-1)
+    assert dist.min(axis=-1).max() < 1e-9
+    place = np.round(np.take_along_axis(u, limb[..., None], -1)[..., 0], 9) + limb  # (F, n)
+    for k in range(n):  # runs of one place: L refreshes each (the first and last cut)
+        change = np.flatnonzero(np.diff(place[:, k]) != 0) + 1
+        runs = np.diff(np.concatenate([[0], change, [F]]))
+        assert len(runs) >= F // L and np.all(runs[1:-1] == L) and runs.max() == L
+
+
+def test_live_fifteen_markers_and_scrambled_mask(win, live_model):
+    """markers = "15" adds the neck and the pelvis to the 13; a scrambled mask's dots
+    follow the offline mask of the same preview (``stimuli.masks.Mask``)."""
+    from experiments.live.design import check, live_stimulus
+    from stimuli.masks import Mask
+    from synergy_core.body.markers import MARKER_SETS, point_light_selection
+
+    model, path = live_model
+    live = check(Path("d.toml"), {"kind": "walker", "model": str(path), "markers": "15",
+                                  "mask": "scrambled", "mask_dots": 20, "treadmill": True,
+                                  "azimuth": 90.0}, {})  # fmt: skip
+    stim = live_stimulus(live, {"source": "synthesised"}, seed=3)
+    D, F = 1 / 60, 13  # the mask's preview holds frames 0..ceil(duration / D)
+    stim.interval_s, stim.record, stim.duration_s = D, True, (F - 1) * D
+    drawer, shown = _live_dots(win, stim, F, D)
+    assert shown.shape == (F, 15 + 20, 2) and stim.in_place
+    selection = point_light_selection(stim.synthesis.skeleton, MARKER_SETS["15"])
+    assert selection.labels == MARKER_SETS["15"]
+    trace = np.array([p for _, p in stim.trace])  # (F, 1, J, 3)
+    markers = selection.positions(trace)
+    np.testing.assert_allclose(shown[:, :15], drawer.view.to_degrees(markers[:, 0]), atol=1e-9)
+    neck, pelvis = markers[:, 0, 1], markers[:, 0, 8]
+    shoulders, hips = markers[:, 0, 2:4].mean(axis=1), markers[:, 0, 9:11].mean(axis=1)
+    assert np.all(np.linalg.norm(neck - shoulders, axis=-1) < 0.15)
+    assert np.all(np.linalg.norm(pelvis - hips, axis=-1) < 0.1)
+    mask = Mask("scrambled", 20, 3).positions(markers, 1 / D)  # the preview is the trace
+    np.testing.assert_allclose(shown[:, 15:], drawer.view.to_degrees(mask), atol=1e-9)
+    # azimuth 90: the walking direction (at onset) points to the viewer's right
+    heading = stim._heading(np.arange(1))  # the synthesis is now at its end: same gait
+    right = drawer.view.view[:3, :3] @ np.array([math.sin(heading), 0.0, math.cos(heading)])
+    assert right[0] > 0.95
+
+
+@pytest.mark.parametrize(
+    ("table", "named"),
+    [({"markers": "13,tail"}, "stimuli.live.markers"), ({"lifetime": -1}, "stimuli.live.lifetime"),
+     ({"lifetime": 4, "dots": 0}, "stimuli.live.dots"), ({"mask": "fog"}, "stimuli.live.mask"),
+     ({"mask_dots": 2.5}, "stimuli.live.mask_dots"),
+     ({"treadmill": True, "in_place": False}, "stimuli.live.treadmill"),
+     ({"azimuth": 90, "azimuth_deg": 10}, "stimuli.live.azimuth")],
+)  # fmt: skip
+def test_bad_live_pointlight_keys_name_the_key(tmp_path, table, named):
+    from experiments.live.design import LiveDesignError, check
+
+    with pytest.raises(LiveDesignError, match=re.escape(named)):
+        check(tmp_path / "design.toml", {"kind": "walker", **table}, {})

@@ -12,6 +12,14 @@ in brackets)::
     field_deg     [width, height] of a walker's field, degrees [[8.0, 10.0]]
     separation_deg  distance between the two fields of a side-by-side pair [9.0]
     azimuth_deg, elevation_deg  viewing direction [0, 0]
+    # point-light content, the names of ``synergy stimuli render`` (stimuli.framedots)
+    markers       "13" | "15" (Troje's: also neck and pelvis) | "label,label,..." ["13"]
+    lifetime, dots  limited-lifetime dots: each lives this many refreshes (0: markers),
+                  dots per walker [0, 8]
+    mask, mask_dots  "none" | "scrambled" | "random" noise dots, how many ["none", 50]
+    treadmill     walk in place (the same as in_place; give one of them)
+    azimuth       facing direction relative to the viewer, degrees (0 towards the
+                  viewer, +90 walking to the right; instead of azimuth_deg)
     # walker
     model         a SynergyModel file or folder, or "quick" ["quick"]
     style         gait style ["straight"]
@@ -49,8 +57,10 @@ DEFAULTS = {
     "dot_deg": 0.25, "field_deg": [8.0, 10.0], "separation_deg": 9.0, "azimuth_deg": 0.0,
     "elevation_deg": 0.0, "model": "quick", "style": "straight", "in_place": True,
     "parameter": "eta", "eta": 1.0, "noise_sd": 0.0, "scenario": None,
-    "coupling_levels": {}, "interaction": [],
+    "coupling_levels": {}, "interaction": [], "markers": "13", "lifetime": 0, "dots": 8,
+    "mask": "none", "mask_dots": 50, "treadmill": None, "azimuth": None,
 }  # fmt: skip
+MASK_KINDS = ("none", "scrambled", "random")
 INTERACTION_KEYS = {"key", "action", "avatar", "duration_s", "frequency_scale"}
 
 
@@ -132,7 +142,45 @@ def check(path: Path, table: dict, factors: dict) -> dict:
         except (TypeError, SynergyError) as err:
             _fail(path, where, str(err))
     t["interaction"] = interactions
+    _check_pointlight(path, table, t)
     return t
+
+
+def _integer(path, key: str, value, least: int) -> int:
+    if not isinstance(value, int) or isinstance(value, bool) or value < least:
+        _fail(path, key, f"must be an integer >= {least}, got {value!r}")
+    return value
+
+
+def _check_pointlight(path, table: dict, t: dict) -> None:
+    """Check the point-light content keys; ``t["look"]``: the stimuli Look they make."""
+    from stimuli.look import Look
+    from synergy_core.body.markers import MarkerError, marker_labels
+
+    if not isinstance(t["markers"], str):
+        _fail(path, "markers", f"must be a string (13, 15 or labels), got {t['markers']!r}")
+    try:
+        labels = marker_labels(t["markers"])
+    except MarkerError as err:
+        _fail(path, "markers", str(err))
+    lifetime = _integer(path, "lifetime", t["lifetime"], 0)
+    dots = _integer(path, "dots", t["dots"], 1)
+    mask_dots = _integer(path, "mask_dots", t["mask_dots"], 1)
+    if t["mask"] not in MASK_KINDS:
+        _fail(path, "mask", f"{t['mask']!r}: use one of {', '.join(MASK_KINDS)}")
+    if "treadmill" in table:
+        if not isinstance(t["treadmill"], bool):
+            _fail(path, "treadmill", f"must be true or false, got {t['treadmill']!r}")
+        if "in_place" in table and table["in_place"] != t["treadmill"]:
+            _fail(path, "treadmill", "contradicts in_place (they are the same option)")
+        t["in_place"] = t["treadmill"]
+    if t["azimuth"] is not None:
+        if "azimuth_deg" in table:
+            _fail(path, "azimuth", "give azimuth (facing) or azimuth_deg (view), not both")
+        t["azimuth"] = _number(path, "azimuth", t["azimuth"])
+    t["look"] = Look(antialias="none", markers=labels, lifetime_frames=lifetime or None,
+                     n_dots=dots, mask=None if t["mask"] == "none" else t["mask"],
+                     mask_dots=mask_dots)  # fmt: skip
 
 
 def columns(live: dict) -> tuple[str, ...]:
@@ -180,10 +228,11 @@ def live_stimulus(live: dict, condition: dict, intensity: float | None = None,
     common = dict(
         duration_s=live["duration_s"], mode=str(condition.get("display", live["display"])),
         render=live["render"], dot_deg=live["dot_deg"], interactions=live["interaction"],
+        look=live["look"],
     )  # fmt: skip
     w, h = live["field_deg"]
     view = dict(size_deg=(w, h), azimuth_deg=live["azimuth_deg"],
-                elevation_deg=live["elevation_deg"])  # fmt: skip
+                elevation_deg=live["elevation_deg"], facing_deg=live["azimuth"])  # fmt: skip
     if live["kind"] == "crowd":
         level = condition.get("coupling")
         k_over_bound = None if level is None else float(live["coupling_levels"][str(level)])

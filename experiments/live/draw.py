@@ -4,7 +4,8 @@
   window coordinates in degrees of visual angle (DESIGN.md 7: a size s seen from
   distance d subtends ``2 atan(s / 2d)``; PsychoPy's monitor description, width and
   distance in cm and resolution in pixels, gives the conversion).
-* :class:`PointLightDrawer`: the 13 point-light markers of every walker as one
+* :class:`PointLightDrawer`: the point-light dots of every walker (``stimuli``'s
+  content: 13 or 15 markers, limited-lifetime dots, a mask) as one
   ``ElementArrayStim`` (one draw call; dot size in degrees).
 * :class:`OffscreenAvatarDrawer`: ``stimuli.render.AvatarRenderer`` renders the crowd
   in its own (EGL or OSMesa) context, the image is uploaded to an ``ImageStim``.
@@ -103,39 +104,43 @@ class FieldView:
 
 
 class PointLightDrawer:
-    """Point-light markers of N walkers as one ElementArrayStim.
+    """Point-light dots of N walkers (and a mask) as one ElementArrayStim.
 
     Parameters
     ----------
     win : psychopy.visual.Window
     view : FieldView
-    markers : synergy_core.body.markers.MarkerSet
-        Maps joint positions (N, J, 3) to markers (N, M, 3).
+    content : stimuli.framedots.FrameDots
+        The dots of a frame: joint positions (N, J, 3) and content frame index -> world
+        dots (K, 3), the content of ``stimuli.render.point_light_dots``.
     n_walkers : int
     dot_deg : float
         Dot diameter, degrees of visual angle.
     colour : tuple of float
         RGB in PsychoPy's -1..1 space.
+    frame_of : callable, optional
+        The content frame index of the refresh being drawn (limited lifetimes and masks
+        count content frames); default 0.
     """
 
-    def __init__(self, win, view: FieldView, markers, n_walkers: int, dot_deg: float = 0.25,
-                 colour=(1.0, 1.0, 1.0)):  # fmt: skip
+    def __init__(self, win, view: FieldView, content, n_walkers: int, dot_deg: float = 0.25,
+                 colour=(1.0, 1.0, 1.0), frame_of=lambda: 0):  # fmt: skip
         from psychopy import visual
 
         if not dot_deg > 0:
             raise LiveError(f"dot size must be positive degrees, got {dot_deg}")
-        self.view, self.markers = view, markers
+        self.view, self.content, self.frame_of = view, content, frame_of
         self.dot_px = dot_deg * pixels_per_degree(win)
-        n = n_walkers * len(markers.labels)
+        n = content.n_dots(n_walkers)
         self.stim = visual.ElementArrayStim(
             win, units="deg", nElements=n, sizes=dot_deg, xys=np.zeros((n, 2)),
             elementTex=None, elementMask="circle", colors=colour, colorSpace="rgb",
         )  # fmt: skip
 
     def draw(self, positions: np.ndarray) -> tuple[float, float]:
-        """Draw the markers of joint positions (N, J, 3); (drawing, upload) times, ms."""
+        """Draw the dots of joint positions (N, J, 3); (drawing, upload) times, ms."""
         t0 = _now_ms()
-        self.stim.xys = self.view.to_degrees(self.markers.positions(positions)).reshape(-1, 2)
+        self.stim.xys = self.view.to_degrees(self.content.positions(positions, self.frame_of()))
         self.stim.draw()
         return _now_ms() - t0, 0.0
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import abc
 import copy
+import math
 import time
 from dataclasses import dataclass
 
@@ -83,13 +84,19 @@ class Interaction:
 
 @dataclass(frozen=True)
 class Field:
-    """Where a group of avatars is shown: centre and size in degrees, viewing direction."""
+    """Where a group of avatars is shown: centre and size in degrees, viewing direction.
+
+    ``facing_deg``, when given, replaces ``azimuth_deg``: the walkers' facing direction
+    relative to the viewer as in ``stimuli.placement`` (0 towards the viewer, +90
+    walking to the viewer's right); the view follows from their heading at onset.
+    """
 
     avatars: tuple[int, ...] | None = None  # None: all
     centre_deg: tuple[float, float] = (0.0, 0.0)
     size_deg: tuple[float, float] = (16.0, 10.0)
     azimuth_deg: float = 0.0
     elevation_deg: float = 0.0
+    facing_deg: float | None = None
 
 
 def _ms() -> float:
@@ -112,7 +119,9 @@ class LiveStimulus(abc.ABC):
     dot_deg : float
         Point-light dot diameter, degrees.
     look : stimuli.render.Look, optional
-        Avatar look (default: lambert shading, no anti-aliasing, floor).
+        Point-light content (``markers``, ``lifetime_frames``/``n_dots``,
+        ``mask``/``mask_dots``: ``stimuli.framedots``) and avatar look (default:
+        the 13 markers; lambert shading, no anti-aliasing, floor).
     interactions : sequence of Interaction
     max_step_s : float
         Largest integration step, seconds.
@@ -200,18 +209,28 @@ class LiveStimulus(abc.ABC):
             PointLightDrawer,
         )
 
-        n = len(self.synthesis.positions)
+        n, track = len(self.synthesis.positions), None
         for field in self.fields:
             members = np.arange(n) if field.avatars is None else np.asarray(field.avatars)
             box = bounds(members)
-            view = FieldView(box, field.centre_deg, field.size_deg, field.azimuth_deg,
+            azimuth = field.azimuth_deg
+            if field.facing_deg is not None:  # view azimuth = heading - facing
+                azimuth = math.degrees(self._heading(members)) - field.facing_deg
+            view = FieldView(box, field.centre_deg, field.size_deg, azimuth,
                              field.elevation_deg)  # fmt: skip
             rest = self._shown(self.synthesis.positions)[members]
             if self.mode == "pointlight":
-                from synergy_core.body.markers import point_light_set
+                from stimuli.framedots import FrameDots
+                from stimuli.look import Look
 
-                markers = point_light_set(self.synthesis.skeleton)
-                drawer = PointLightDrawer(win, view, markers, len(members), self.dot_deg)
+                look = self.look or Look()
+                if look.mask is not None and track is None:
+                    track = self._preview_track(int(np.ceil(self.duration_s / D)))
+                preview = None if look.mask is None else track[:, members]
+                content = FrameDots(self.synthesis.skeleton, look, int(getattr(self, "seed", 0)
+                                                                      or 0), preview, 1.0 / D)
+                drawer = PointLightDrawer(win, view, content, len(members), self.dot_deg,
+                                          frame_of=self.content_frame)  # fmt: skip
             else:
                 from stimuli.render import Look
 
@@ -231,6 +250,26 @@ class LiveStimulus(abc.ABC):
             p = self._shown(twin.advance(k * D))
             lo, hi = np.minimum(lo, p.min(axis=1)), np.maximum(hi, p.max(axis=1))
         return lambda members: np.stack([lo[members].min(axis=0), hi[members].max(axis=0)])
+
+    def _preview_track(self, n_frames: int) -> np.ndarray:
+        """Shown positions (n_frames + 1, N, J, 3) of a copy of the synthesis, every refresh."""
+        twin = copy.deepcopy(TimeLock(self.synthesis, self.lock.interval_s))
+        D = self.lock.interval_s
+        return np.stack([self._shown(twin.positions).copy()]
+                        + [self._shown(twin.advance(k * D)).copy() for k in range(1, n_frames + 1)])
+
+    def _heading(self, members: np.ndarray, span_s: float = 1.0) -> float:
+        """Walking direction of ``members`` over the first ``span_s`` (radians from +z to
+        +x, :func:`stimuli.camera.heading_of`; 0 for walkers that do not travel)."""
+        from stimuli.camera import heading_of
+
+        twin = copy.deepcopy(TimeLock(self.synthesis, self.lock.interval_s))
+        start = twin.positions[members].copy()
+        return heading_of(np.stack([start, twin.advance(span_s)[members]]))
+
+    def content_frame(self) -> int:
+        """Content frame index k of the refresh being drawn (content time k D)."""
+        return int(round(self.lock.time_s / self.lock.interval_s))
 
     def _shown(self, positions: np.ndarray) -> np.ndarray:
         """Positions as shown: with ``in_place`` the floor displacement since onset removed."""

@@ -28,6 +28,20 @@ POINT_LIGHT_MARKERS: dict[str, tuple[str, str | None]] = {
         for side in ("left", "right")
     },
 }
+# the 15-marker set of Troje's BML walkers (Troje 2002; the BioMotion toolbox's 15
+# points): the classic 13 plus the neck (sternum, centre of the clavicles) and the
+# pelvis (centre of the hips), in this order
+POINT_LIGHT_15: dict[str, tuple[str, str | None]] = {
+    "head": ("head", None),
+    "neck": ("neck", None),
+    **{label: v for label, v in POINT_LIGHT_MARKERS.items() if v[0] in ("shoulder", "elbow",
+                                                                          "wrist")},
+    "pelvis": ("pelvis", None),
+    **{label: v for label, v in POINT_LIGHT_MARKERS.items() if v[0] in ("hip", "knee", "ankle")},
+}
+#: Named marker sets of ``--markers`` (and batch factor / live key ``markers``).
+MARKER_SETS: dict[str, tuple[str, ...]] = {"13": tuple(POINT_LIGHT_MARKERS),
+                                           "15": tuple(POINT_LIGHT_15)}  # fmt: skip
 # the markers of a lower-body rig (a gait lab's legs-only marker set): hips, knees, ankles
 LEG_MARKERS = tuple(f"{side}_{part}" for part in ("hip", "knee", "ankle")
                     for side in ("left", "right"))
@@ -166,8 +180,11 @@ def _legs_only(skeleton: Skeleton, found: dict[str, int | None]) -> bool:
     return legs | {0} == set(range(skeleton.n_joints))
 
 
-def point_light_set(skeleton: Skeleton, overrides: dict[str, str] | None = None) -> MarkerSet:
+def point_light_set(skeleton: Skeleton, overrides: dict[str, str] | None = None,
+                    n_markers: int = 13) -> MarkerSet:  # fmt: skip
     """The 13-marker point-light set (head, shoulders, elbows, wrists, hips, knees, ankles).
+
+    With ``n_markers=15``, Troje's 15 (:data:`POINT_LIGHT_15`: also neck and pelvis).
 
     A lower-body rig (a pelvis and two legs only, as from a gait lab's legs-only marker
     set) gets the six leg markers (:data:`LEG_MARKERS`).
@@ -192,15 +209,18 @@ def point_light_set(skeleton: Skeleton, overrides: dict[str, str] | None = None)
     MarkerError
         Naming every marker that could not be mapped (and the rig's joints).
     """
+    if n_markers not in (13, 15):
+        raise MarkerError(f"point-light sets have 13 or 15 markers, not {n_markers}")
+    table = POINT_LIGHT_15 if n_markers == 15 else POINT_LIGHT_MARKERS
     overrides = overrides or {}
-    unknown = sorted(set(overrides) - set(POINT_LIGHT_MARKERS))
+    unknown = sorted(set(overrides) - set(table))
     if unknown:
         raise MarkerError(
             f"overrides name unknown markers {', '.join(unknown)}; markers are "
-            f"{', '.join(POINT_LIGHT_MARKERS)}"
+            f"{', '.join(table)}"
         )
     found: dict[str, int | None] = {}
-    for label, (part, side) in POINT_LIGHT_MARKERS.items():
+    for label, (part, side) in table.items():
         if label in overrides:
             try:
                 found[label] = skeleton.index(overrides[label])
@@ -208,7 +228,7 @@ def point_light_set(skeleton: Skeleton, overrides: dict[str, str] | None = None)
                 raise MarkerError(f"override for marker {label!r}: {err.args[0]}") from None
         else:
             found[label] = find_joint(skeleton, part, side)
-    for label, (part, side) in POINT_LIGHT_MARKERS.items():
+    for label, (part, side) in table.items():
         if found[label] is None and part in _DISTAL_OF:
             proximal = found.get(f"{side}_{_DISTAL_OF[part]}")
             children = [] if proximal is None else skeleton.children(proximal)
@@ -229,3 +249,49 @@ def point_light_set(skeleton: Skeleton, overrides: dict[str, str] | None = None)
         joints=joints,
         joint_names=tuple(skeleton.names[j] for j in joints),
     )
+
+
+def marker_labels(spec: str) -> tuple[str, ...] | None:
+    """Marker labels of a ``--markers`` value: ``"13"`` (None: the default set), ``"15"``,
+    or comma-separated labels of the 15-marker set (e.g. ``"head,left_ankle"``).
+
+    Raises
+    ------
+    MarkerError
+        Naming the unknown labels.
+    """
+    spec = str(spec).strip()
+    if spec == "13":
+        return None
+    if spec in MARKER_SETS:
+        return MARKER_SETS[spec]
+    labels = tuple(m.strip() for m in spec.split(",") if m.strip())
+    unknown = sorted(set(labels) - set(POINT_LIGHT_15))
+    if unknown or not labels:
+        raise MarkerError(
+            f"unknown point-light marker(s) {', '.join(unknown) or '(none given)'}: use 13, "
+            f"15 or labels of {', '.join(POINT_LIGHT_15)}"
+        )
+    return labels
+
+
+def point_light_selection(skeleton: Skeleton, labels: tuple[str, ...] | None = None
+                          ) -> MarkerSet:  # fmt: skip
+    """The markers ``labels`` (None: the 13) of the rig, in the order of the 15-marker set.
+
+    Labels other than neck and pelvis use the 13-marker set's mapping (legs-only rigs
+    keep their six leg markers).
+    """
+    extended = labels is not None and bool({"neck", "pelvis"} & set(labels))
+    full = point_light_set(skeleton, n_markers=15 if extended else 13)
+    if labels is None:
+        return full
+    unknown = sorted(set(labels) - set(full.labels))
+    if unknown or not labels:
+        raise MarkerError(
+            f"unknown point-light marker(s) {', '.join(unknown) or '(none given)'}; "
+            f"markers are {', '.join(full.labels)}"
+        )
+    keep = [i for i, label in enumerate(full.labels) if label in labels]
+    return MarkerSet(labels=tuple(full.labels[i] for i in keep), joints=full.joints[keep],
+                     joint_names=tuple(full.joint_names[i] for i in keep))  # fmt: skip
