@@ -16,6 +16,11 @@ import argparse
 import re
 from pathlib import Path
 
+from synergy_core.config import option
+
+#: Seeds of simulated observers (a 32-bit unsigned integer).
+SEED = option(0, 2**32 - 1, integer=True)
+
 
 def _window(text: str) -> str:
     if text == "fullscreen" or re.fullmatch(r"[1-9]\d{2,4}x[1-9]\d{2,4}", text):
@@ -34,7 +39,7 @@ def register(sub) -> None:
     r.add_argument("--participant", help="participant label (asked in a dialog when missing)")
     r.add_argument("--session", default="1", help="session label (default 1)")
     r.add_argument("--out", type=Path, default=Path("data"), help="data root (default data/)")
-    r.add_argument("--simulate", type=int, metavar="SEED", help="a simulated observer answers")
+    r.add_argument("--simulate", type=SEED, metavar="SEED", help="a simulated observer answers")
     r.add_argument("--simulate-input", choices=("direct", "xdotool"), default="direct",
                    help="simulated answers taken directly, or typed and clicked with xdotool")
     r.add_argument("--resume", action="store_true", help="continue an interrupted session")
@@ -55,9 +60,9 @@ def register(sub) -> None:
     m = s.add_parser("simulate", help="simulated sessions without a window (same files)")
     m.add_argument("design", type=Path)
     m.add_argument("--out", type=Path, required=True)
-    m.add_argument("--participants", type=int, default=1)
-    m.add_argument("--sessions", type=int, default=1)
-    m.add_argument("--seed", type=int, default=0, help="simulation seed")
+    m.add_argument("--participants", type=option(1, 10000, integer=True), default=1)
+    m.add_argument("--sessions", type=option(1, 100, integer=True), default=1)
+    m.add_argument("--seed", type=SEED, default=0, help="simulation seed")
     m.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     m.set_defaults(func=_simulate)
 

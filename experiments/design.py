@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from experiments.ranges import check_numbers
 from synergy_core import SynergyError
 
 
@@ -365,6 +366,7 @@ def load(path: str | Path, overrides: dict | None = None) -> ExperimentDesign:
                 if key not in allowed:
                     known = ", ".join(sorted(allowed))
                     fail(path, f"{table}.{key}", f"unknown key; keys are {known}")
+    check_numbers(path, raw)
     exp = raw.get("experiment", {})
     name = _typed(path, "experiment.name", exp.get("name", ""), str)
     if not _LABEL.match(name):

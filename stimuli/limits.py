@@ -12,7 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from stimuli.outputs import FPS_RANGE, OutputError, exact_rate
-from synergy_core.config import RangeError, check, fits_in_memory
+from synergy_core.config import RangeError, check, fits_in_memory, option
 from synergy_core.errors import ConfigError
 
 #: key -> (lowest, highest, lowest excluded, whole numbers only); units in the key names.
@@ -26,6 +26,25 @@ RENDER_RANGES = {
     "n_avatars": (1, 1000, False, True),
     "supersample": (1, 8, False, True),
 }
+#: Biological-motion options of ``stimuli render`` and batch factors (``stimuli.options``,
+#: ``stimuli.biofactors``): name -> (lowest, highest); whole numbers for counts. A
+#: factor's "off" level (``lifetime = 0``, ``dot_deg = 0``, ``azimuth = "none"``) is
+#: accepted besides.
+BIO_RANGES = {
+    "azimuth": (-360.0, 360.0),  # degrees
+    "lifetime": (1, 10000),  # frames
+    "dots": (1, 1000),  # limited-lifetime dots per walker
+    "mask_dots": (1, 10000),
+    "mask_scale": (0.0, 100.0),  # times the walker's box, lowest excluded
+    "dot_deg": (0.0, 10.0),  # degrees of visual angle, lowest excluded
+    "dot_luminance": (0.0, 10000.0),  # cd/m^2
+    "harmonics": (1, 64),
+    "distance": (0.0, 1000.0),  # metres, lowest excluded
+}
+#: Factor -> its "off" level, accepted outside the range.
+_BIO_OFF = {"azimuth": "none", "lifetime": 0, "dot_deg": 0.0}
+#: Ranges whose lowest value is excluded.
+_BIO_LO_OPEN = ("mask_scale", "dot_deg", "distance")
 #: Speed factor of a played clip (times the recorded speed).
 SPEED_RANGE = (0.0, 10.0)
 #: Bytes per joint position held while rendering (float64 x, y, z).
@@ -86,3 +105,26 @@ def check_factor_numbers(path: Path, speeds: list, viewpoints: list) -> None:
 def check_clip_memory(n_frames: float, n_avatars: int, n_joints: int, what: str) -> None:
     """Refuse up front a clip whose joint positions would not fit in memory."""
     fits_in_memory(n_frames * n_avatars * n_joints * _BYTES_PER_JOINT, what)
+
+
+def bio_option(key: str):
+    """The ``argparse`` type of the biological-motion option ``key`` (:data:`BIO_RANGES`)."""
+    lo, hi = BIO_RANGES[key]
+    return option(lo, hi, lo_open=key in _BIO_LO_OPEN, integer=isinstance(lo, int))
+
+
+def check_biomotion_level(path: Path, key: str, value) -> None:
+    """Check a numeric level of a biological-motion factor (:data:`BIO_RANGES`).
+
+    Other factors and each factor's "off" level pass; a :class:`ConfigError` names the
+    file, the factor and the accepted range.
+    """
+    if key not in BIO_RANGES or (key in _BIO_OFF and value == _BIO_OFF[key]
+                                 and type(value) is type(_BIO_OFF[key])):  # fmt: skip
+        return
+    lo, hi = BIO_RANGES[key]
+    try:
+        check(value, "level", lo, hi, lo_open=key in _BIO_LO_OPEN, integer=isinstance(lo, int))
+    except RangeError as err:
+        off = f" (or {_BIO_OFF[key]!r}: off)" if key in _BIO_OFF else ""
+        raise ConfigError(f"{path}: [factors.{key}] {err}{off}") from None

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from stimuli.camera import CameraRig
+from stimuli.limits import bio_option
 from stimuli.look import BODIES, GROUNDS, Look
 from stimuli.masks import KINDS
 from synergy_core.errors import SynergyError
@@ -37,31 +38,33 @@ class OptionError(SynergyError, ValueError):
 def add_options(r) -> None:
     """Add the options to the ``render`` parser ``r``."""
     r.add_argument("--treadmill", action="store_true", help="walk in place (root motion removed)")
-    r.add_argument("--azimuth", type=float, metavar="DEG",
+    r.add_argument("--azimuth", type=bio_option("azimuth"), metavar="DEG",
                    help="facing direction: 0 towards the viewer, 90 walking to the viewer's "
                         "right, -90 left, 180 away (overrides --view)")  # fmt: skip
-    r.add_argument("--lifetime", type=int, metavar="FRAMES",
+    r.add_argument("--lifetime", type=bio_option("lifetime"), metavar="FRAMES",
                    help="limited-lifetime dots on the limbs, each living FRAMES frames")
-    r.add_argument("--dots", type=int, default=8, metavar="N",
+    r.add_argument("--dots", type=bio_option("dots"), default=8, metavar="N",
                    help="limited-lifetime dots per walker (default 8)")
     r.add_argument("--mask", choices=KINDS, help="point-light noise mask")
-    r.add_argument("--mask-dots", type=int, default=50, metavar="N", help="mask dots (50)")
-    r.add_argument("--mask-scale", type=float, default=2.0,
+    r.add_argument("--mask-dots", type=bio_option("mask_dots"), default=50, metavar="N",
+                   help="mask dots (50)")
+    r.add_argument("--mask-scale", type=bio_option("mask_scale"), default=2.0,
                    help="mask region relative to the walker's box (2.0)")
     r.add_argument("--occlusion", action="store_true",
                    help="hide point-light dots behind the walker's own body")
     r.add_argument("--monitor", metavar="MONITOR.toml", help="monitor for sizes in degrees")
-    r.add_argument("--dot-deg", type=float, metavar="DEG",
+    r.add_argument("--dot-deg", type=bio_option("dot_deg"), metavar="DEG",
                    help="dot diameter in degrees of visual angle (needs --monitor)")
-    r.add_argument("--dot-luminance", type=float, metavar="CD_M2",
+    r.add_argument("--dot-luminance", type=bio_option("dot_luminance"), metavar="CD_M2",
                    help="dot luminance in cd/m^2 (needs --monitor)")
     r.add_argument("--fourier-out", metavar="FILE",
                    help="also write the walker as Troje's Fourier representation (BML text)")
-    r.add_argument("--harmonics", type=int, default=8, help="harmonics of --fourier-out (8)")
+    r.add_argument("--harmonics", type=bio_option("harmonics"), default=8,
+                   help="harmonics of --fourier-out (8)")
     r.add_argument("--body", choices=BODIES, default="smooth", help="avatar body (smooth)")
     r.add_argument("--ground", choices=GROUNDS, default="grid", help="floor (grid)")
     r.add_argument("--scenario", help="draw this scenario's columns, goals and corridors")
-    r.add_argument("--distance", type=float, metavar="M",
+    r.add_argument("--distance", type=bio_option("distance"), metavar="M",
                    help="camera distance in metres (default: frame every avatar)")
 
 

@@ -19,19 +19,6 @@ from synergy_core.cli import build_parser, main
 from synergy_core.crowd.scenario import scenario_dir
 from synergy_core.errors import ConfigError
 
-#: Numeric options of other packages' commands, validated by their owners (issues 10, 16):
-#: listed so that any other unchecked numeric option fails this test.
-NOT_YET = {
-    ("experiment run", "--simulate"), ("experiment simulate", "--participants"),
-    ("experiment simulate", "--sessions"), ("experiment simulate", "--seed"),
-    ("experiment timing", "--refresh-hz"), ("experiment timing", "--seconds"),
-    ("stimuli render", "--azimuth"), ("stimuli render", "--lifetime"),
-    ("stimuli render", "--dots"), ("stimuli render", "--mask-dots"),
-    ("stimuli render", "--mask-scale"), ("stimuli render", "--dot-deg"),
-    ("stimuli render", "--dot-luminance"), ("stimuli render", "--harmonics"),
-    ("stimuli render", "--distance"),
-}  # fmt: skip
-
 numbers = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),
     st.integers(min_value=-(2**63), max_value=2**63 - 1),  # TOML integers are 64-bit
@@ -58,12 +45,10 @@ OPTIONS = _numeric_options()
 
 
 def test_every_numeric_option_has_an_accepted_range():
-    unchecked = sorted(
-        (cmd, a.option_strings[0]) for cmd, a in OPTIONS
-        if not hasattr(a.type, "accepted") and (cmd, a.option_strings[0]) not in NOT_YET
-    )  # fmt: skip
+    unchecked = sorted((cmd, a.option_strings[0]) for cmd, a in OPTIONS
+                       if not hasattr(a.type, "accepted"))  # fmt: skip
     assert unchecked == []
-    assert len([a for _, a in OPTIONS if hasattr(a.type, "accepted")]) >= 40
+    assert len(OPTIONS) >= 55
 
 
 CHECKED = [(cmd, a) for cmd, a in OPTIONS if hasattr(a.type, "accepted")]
@@ -167,3 +152,104 @@ def test_scenario_numbers(tmp_path, key, value):
     if key != "seed":
         assert 0 < got <= 86400
     tomllib.loads(Path(path).read_text())  # the file was valid TOML
+
+
+BIO_FACTORS = ["azimuth", "lifetime", "dots", "mask_dots", "dot_deg"]
+
+
+@pytest.mark.parametrize("key", BIO_FACTORS)
+@settings(max_examples=15, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])  # fmt: skip
+@given(value=numbers)
+def test_biomotion_factor_numbers(tmp_path, key, value):
+    """Numeric levels of the biological-motion factors of a batch design."""
+    from stimuli.design import load_design
+    from stimuli.limits import BIO_RANGES
+
+    path = tmp_path / "d.toml"
+    text = _design_text("speed", 1.0).replace("[styles]", f"display = [\"pointlight\"]\n"
+                                              f"{key} = [{_toml(value)}]\n[styles]")  # fmt: skip
+    path.write_text(text)
+    lo, hi = BIO_RANGES[key]
+    off = value == 0 and key in ("lifetime", "dot_deg") and type(value) is type(lo)
+    inside = math.isfinite(value) and lo <= value <= hi and (key != "dot_deg" or value > 0)
+    try:
+        design = load_design(path)
+    except ConfigError as err:
+        assert str(err).startswith(f"{path}: [factors.{key}]"), str(err)
+        assert inside or off or "must be" in str(err), str(err)
+        return
+    assert inside or off
+    assert design.factors[key] == [value]
+
+
+#: (design, --set key, value -> override value, key named in the message): one case per
+#: pattern of experiments.ranges.RANGES.
+RATING = "experiments/naturalness-rating.toml"
+LIVE = "experiments/crowd-synchrony.toml"
+STAIR = "experiments/which-recorded-live.toml"
+PLAIN = [
+    "experiment.seed", "display.refresh_hz", "display.refresh_tolerance", "display.width_cm",
+    "display.distance_cm", "display.photodiode_size_px", "display.stimulus_height_deg",
+    "timeline.fixation_s", "timeline.blank_s", "timeline.feedback_s",
+    "timeline.response_window_s", "order.max_run_length", "order.break_every",
+    "practice.trials", "response.isi_s", "observer.stimulus_seed",
+    "observer.rating.means.original", "observer.rating.sd_participant",
+    "observer.rating.sd_stimulus", "observer.rating.sd_noise", "observer.choice.threshold",
+    "observer.choice.width", "observer.choice.lapse", "observer.choice.guess",
+    "observer.choice.p_correct", "observer.yesno.dprime", "observer.yesno.criterion",
+    "observer.rt.shift_s", "observer.rt.mu", "observer.rt.sigma", "stimuli.render.width",
+    "stimuli.render.fps", "stimuli.render.duration_s",
+]  # fmt: skip
+EXPERIMENT_CASES = [
+    *((RATING, k, lambda v: v, k) for k in PLAIN),
+    (RATING, "display.color", lambda v: [0.0, v, 0.0], "display.color.1"),
+    (RATING, "blocks", lambda v: [{"name": "main", "repeats": v}], "blocks.0.repeats"),
+    (RATING, "factors.contrast", lambda v: [v], "factors.contrast.0"),
+    (RATING, "observer.rating.cutpoints", lambda v: [v, 2.5, 3.5, 4.5, 5.5, 6.5],
+     "observer.rating.cutpoints.0"),
+    (STAIR, "staircase.start", lambda v: v, "staircase.start"),
+    (STAIR, "staircase.steps", lambda v: [v], "staircase.steps.0"),
+    *((STAIR, f"staircase.{k}", lambda v: v, f"staircase.{k}")
+      for k in ("n_up", "n_down", "n_trials")),
+    *((LIVE, f"stimuli.live.{k}", lambda v: v, f"stimuli.live.{k}")
+      for k in ("duration_s", "dot_deg", "separation_deg", "azimuth_deg", "elevation_deg",
+                "eta", "noise_sd", "coupling_levels.below")),
+    (LIVE, "stimuli.live.field_deg", lambda v: [v, 12.0], "stimuli.live.field_deg.0"),
+    *((LIVE, "stimuli.live.interaction",
+       lambda v, k=k: [{"key": "space", "action": "perturb", "avatar": 0, k: v}],
+       f"stimuli.live.interaction.0.{k}") for k in ("duration_s", "frequency_scale")),
+]  # fmt: skip
+
+
+def test_every_design_range_is_exercised():
+    from experiments.ranges import RANGES, _pattern
+
+    assert {_pattern(named) for *_, named in EXPERIMENT_CASES} >= set(RANGES) - {
+        "stimuli.render.height", "stimuli.render.elevation_deg", "stimuli.render.dot_radius_px",
+        "stimuli.render.n_avatars", "stimuli.render.supersample",  # as in test_design_numbers
+        "stimuli.live.interaction.*.avatar",  # checked with the avatars of the crowd
+    }  # fmt: skip
+
+
+@pytest.mark.parametrize("design, key, build, named", EXPERIMENT_CASES,
+                         ids=[c[3] for c in EXPERIMENT_CASES])  # fmt: skip
+@settings(max_examples=6, deadline=None)
+@given(value=numbers)
+def test_experiment_design_numbers(design, key, build, named, value):
+    """Every numeric key of an experiment design (through ``--set``): an error names the
+    key and the range, or the design loads with the number inside its range."""
+    from experiments.design import DesignError, load
+    from experiments.ranges import RANGES, _pattern
+
+    lo, hi, lo_open, integer = RANGES[_pattern(named)]
+    inside = math.isfinite(value) and (not integer or isinstance(value, int))
+    inside = inside and (lo is None or (value > lo if lo_open else value >= lo))
+    inside = inside and (hi is None or value <= hi)
+    try:
+        load(design, {key: build(value)})
+    except DesignError as err:
+        assert str(err).startswith(f"{design}: ["), str(err)
+        assert inside or f"[{named}] " in str(err) and "must be" in str(err), str(err)
+        return
+    assert inside

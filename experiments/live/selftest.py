@@ -34,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from synergy_core.config import option
+
 #: Unpaced flips for the refresh measurement.
 N_REFRESH_FLIPS = 60
 #: Walkers per crowd of the test.
@@ -243,8 +245,9 @@ def register(sub) -> None:
         "timing", help="self-test: flips, live walkers' per-frame work, input latency"
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--seconds", type=float, default=2.0, help="seconds per condition (default 2)")
-    p.add_argument("--refresh-hz", type=float, default=60.0,
+    p.add_argument("--seconds", type=option(0.0, 600.0, lo_open=True), default=2.0,
+                   help="seconds per condition, up to 600 (default 2)")
+    p.add_argument("--refresh-hz", type=option(1.0, 480.0), default=60.0,
                    help="the display's rate; pacing rate without vsync (default 60)")
     p.add_argument("--window", default="1024x768", help="window size WxH (default 1024x768)")
     p.add_argument("--model", default="quick",
