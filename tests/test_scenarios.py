@@ -171,14 +171,20 @@ def test_couples_adjacency_links_partners_and_neighbouring_couples():
 
 
 def test_folk_dance_partners_fall_out_of_step_outside_and_resync_at_the_entrance():
-    crowd, _, result = sc.run(sc.load("folk-dance"), duration_s=70.0)
+    s = sc.load("folk-dance")
+    crowd, _, result = sc.run(s, duration_s=70.0)
     assert result["partner_entries"] >= 4
     assert result["partner_phase_at_entry_rad"] > 0.5  # drifted apart outside
     assert result["partner_resynced_fraction"] >= 0.9
     assert result["partner_resync_s_median"] < 3.0
-    # synthesised bodies come to 0.47 m in 70 s (the full run against the expected 0.5 m
-    # is in the README's scenario table)
-    assert result["contraction_bound_holds"] and result["min_distance_m"] >= 0.4
+    assert result["contraction_bound_holds"] and result["agrees"]["partners_resync"]
+    # Not reproduced, and reported as such: the scenario expects 0.5 m between roots, two
+    # walkers of one side come 0.47 m close outside the corridor at 48.5 s (README crowd
+    # table, docs/figures/folk-dance-distance.png). If a change makes the scenario meet
+    # its expectation this fails, and the README's row changes with it.
+    assert s.expect["min_distance_m"] == 0.5
+    assert result["agrees"]["min_distance_m"] is False
+    assert 0.45 < result["min_distance_m"] < s.expect["min_distance_m"]
     inside = crowd.zone.inside(crowd.positions)
     graph = crowd.zone.graph(inside)
     outside = np.flatnonzero(~inside)
