@@ -67,6 +67,10 @@ RANGES: dict[str, tuple] = {
     "stimuli.live.eta": (0.0, 1.0, False, False),
     "stimuli.live.noise_sd": (0.0, 100.0, False, False),
     "stimuli.live.coupling_levels.*": (-1e3, 1e3, False, False),  # k / bound
+    "stimuli.live.lifetime": (0, 10000, False, True),  # frames, 0: off
+    "stimuli.live.dots": (1, 1000, False, True),
+    "stimuli.live.mask_dots": (1, 10000, False, True),
+    "stimuli.live.azimuth": (-360.0, 360.0, False, False),
     "stimuli.live.interaction.*.avatar": (0, 100000, False, True),
     "stimuli.live.interaction.*.duration_s": (0.0, 600.0, True, False),
     "stimuli.live.interaction.*.frequency_scale": (0.0, 100.0, True, False),

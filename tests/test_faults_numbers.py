@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from synergy_core import crowd as sc
 from synergy_core.cli import build_parser, main
 from synergy_core.crowd.scenario import scenario_dir
-from synergy_core.errors import ConfigError
+from synergy_core.errors import ConfigError, SynergyError
 
 numbers = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),
@@ -214,7 +214,9 @@ EXPERIMENT_CASES = [
       for k in ("n_up", "n_down", "n_trials")),
     *((LIVE, f"stimuli.live.{k}", lambda v: v, f"stimuli.live.{k}")
       for k in ("duration_s", "dot_deg", "separation_deg", "azimuth_deg", "elevation_deg",
-                "eta", "noise_sd", "coupling_levels.below")),
+                "eta", "noise_sd", "coupling_levels.below", "lifetime", "dots",
+                "mask_dots")),
+    (STAIR, "stimuli.live.azimuth", lambda v: v, "stimuli.live.azimuth"),
     (LIVE, "stimuli.live.field_deg", lambda v: [v, 12.0], "stimuli.live.field_deg.0"),
     *((LIVE, "stimuli.live.interaction",
        lambda v, k=k: [{"key": "space", "action": "perturb", "avatar": 0, k: v}],
@@ -239,7 +241,7 @@ def test_every_design_range_is_exercised():
 def test_experiment_design_numbers(design, key, build, named, value):
     """Every numeric key of an experiment design (through ``--set``): an error names the
     key and the range, or the design loads with the number inside its range."""
-    from experiments.design import DesignError, load
+    from experiments.design import load
     from experiments.ranges import RANGES, _pattern
 
     lo, hi, lo_open, integer = RANGES[_pattern(named)]
@@ -248,7 +250,7 @@ def test_experiment_design_numbers(design, key, build, named, value):
     inside = inside and (hi is None or value <= hi)
     try:
         load(design, {key: build(value)})
-    except DesignError as err:
+    except SynergyError as err:  # DesignError, LiveDesignError
         assert str(err).startswith(f"{design}: ["), str(err)
         assert inside or f"[{named}] " in str(err) and "must be" in str(err), str(err)
         return

@@ -88,7 +88,7 @@ def _record_fps(top: Table, fps: float) -> float:
     """``record_fps``: exact, so it must divide ``fps`` into a whole number of steps."""
     rate = top.get("record_fps", float, fps, _positive, "must be positive")
     steps = fps / rate
-    if rate > fps or abs(steps - round(steps)) > 1e-9 * steps:
+    if rate > fps or not math.isfinite(steps) or abs(steps - round(steps)) > 1e-9 * steps:
         whole = ", ".join(f"{fps / k:g}" for k in range(1, 7))
         raise top.err("record_fps", f"{rate:g} is not fps = {fps:g} divided by a whole number "
                       f"(fps / record_fps = {steps:.6g}); use one of {whole}, ...")  # fmt: skip
