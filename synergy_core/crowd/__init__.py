@@ -10,7 +10,9 @@
   :mod:`~synergy_core.crowd.obstacles` (columns); :mod:`~synergy_core.crowd.following` (2.5);
 - scenarios as TOML files: :mod:`~synergy_core.crowd.scenario` (schema, validation, the
   shipped files in ``scenarios/``), :mod:`~synergy_core.crowd.build`,
-  :mod:`~synergy_core.crowd.metrics`, :mod:`~synergy_core.crowd.runs`.
+  :mod:`~synergy_core.crowd.metrics`, :mod:`~synergy_core.crowd.runs`;
+  :mod:`~synergy_core.crowd.phase_example`: a coupled scenario as a phase-only thesis example
+  (example 8 is defined by its scenario file alone).
 
 The scenario workflow is importable from here: ``load``, ``build``, ``run``, ``metrics``,
 ``save``.
