@@ -109,12 +109,15 @@ def load_monitor(path: str | Path) -> Monitor:
         if key not in KEYS:
             raise ConfigError(f"{path}: [monitor.{key}] unknown key; keys are {', '.join(KEYS)}")
 
-    def number(key: str, default: float | None = None, low: float = 0.0) -> float:
+    def number(key: str, default: float | None = None, low: float = 0.0,
+               high: float = 1e4) -> float:  # fmt: skip
         value = table.get(key, default)
         if value is None:
             raise ConfigError(f"{path}: [monitor.{key}] is required")
-        if not isinstance(value, int | float) or isinstance(value, bool) or value < low:
-            raise ConfigError(f"{path}: [monitor.{key}] must be a number >= {low:g}, got {value!r}")
+        ok = isinstance(value, int | float) and not isinstance(value, bool)
+        if not ok or not math.isfinite(value) or not low <= value <= high:
+            raise ConfigError(f"{path}: [monitor.{key}] must be a finite number from {low:g} "
+                              f"to {high:g}, got {value!r}")  # fmt: skip
         return float(value)
 
     res = table.get("resolution")
@@ -130,7 +133,7 @@ def load_monitor(path: str | Path) -> Monitor:
     lo, hi = number("min_luminance_cd_m2", 0.0), number("max_luminance_cd_m2", 100.0)
     if hi <= lo:
         raise ConfigError(f"{path}: [monitor.max_luminance_cd_m2] must exceed the minimum")
-    gamma = number("gamma", 2.2)
+    gamma = number("gamma", 2.2, high=10.0)
     if gamma == 0:
         raise ConfigError(f"{path}: [monitor.gamma] must be positive")
     name = table.get("name", path.stem)

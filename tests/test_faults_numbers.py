@@ -255,3 +255,28 @@ def test_experiment_design_numbers(design, key, build, named, value):
         assert inside or f"[{named}] " in str(err) and "must be" in str(err), str(err)
         return
     assert inside
+
+
+MONITOR_KEYS = ["width_cm", "distance_cm", "gamma", "min_luminance_cd_m2"]
+
+
+@pytest.mark.parametrize("key", MONITOR_KEYS)
+@settings(max_examples=15, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])  # fmt: skip
+@given(value=numbers)
+def test_monitor_numbers(tmp_path, key, value):
+    """The numbers of a monitor TOML (``--monitor``, batch factor ``monitor``)."""
+    from stimuli.monitor import load_monitor
+
+    table = {"width_cm": 53.0, "distance_cm": 57.0, key: value}
+    path = tmp_path / "m.toml"
+    path.write_text("[monitor]\nresolution = [800, 600]\n"
+                    + "".join(f"{k} = {_toml(v)}\n" for k, v in table.items()))  # fmt: skip
+    try:
+        monitor = load_monitor(path)
+    except ConfigError as err:
+        assert str(err).startswith(f"{path}: [monitor."), str(err)
+        assert key in str(err) or "max_luminance" in str(err), str(err)
+        return
+    got = getattr(monitor, key)
+    assert math.isfinite(got) and 0 < got <= 1e4 or key == "min_luminance_cd_m2" and got >= 0
