@@ -225,7 +225,7 @@ def test_key_perturbs_a_crowd_from_the_next_refresh(win, live_model, tmp_path):
     kb.clearEvents()
     t_inject = core.getTime() + 0.5
     subprocess.Popen(["xdotool", "sleep", "0.5", "key", "space"])
-    show(win, stims[0], D, vsync=False, kb=kb, prepare=False)
+    flips = show(win, stims[0], D, vsync=False, kb=kb, prepare=False)
     for s in stims:
         s.close()
     cols = stims[0].extra_columns()
@@ -238,7 +238,11 @@ def test_key_perturbs_a_crowd_from_the_next_refresh(win, live_model, tmp_path):
         moved = np.abs(a[k] - b[k]).max()
         assert (moved > 1e-5) if k >= k_effect else (moved == 0.0)
     input_delay_ms = 1e3 * (cols["key_time_s"] - t_inject)
-    assert 0 < cols["input_latency_ms"] < 1.5 * D * 1e3 + max(input_delay_ms, 0.0)
+    # "1.5 intervals": the interval that refresh really took (on a busy machine a refresh can
+    # come late; that is a dropped frame, counted as such, not input latency)
+    before = max(f for f, _ in flips if f < cols["effect_flip_s"] - 1e-6)
+    interval = max(D, cols["effect_flip_s"] - before)
+    assert 0 < cols["input_latency_ms"] < 1.5 * interval * 1e3 + max(input_delay_ms, 0.0)
 
 
 @pytest.mark.parametrize(
