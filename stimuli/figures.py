@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from synergy_core.errors import DataFormatError
 from synergy_core.body.motion import Motion
 from synergy_core.body.skeleton import Skeleton
+from synergy_core.errors import DataFormatError
 
 RUN_KEYS = ("positions", "parents", "joint_names", "fps")
 
