@@ -13,7 +13,8 @@ pytestmark = pytest.mark.render  # the last stage renders
 def test_stages_in_order():
     names = [name for name, _ in stages()]
     assert names == sorted(names)
-    assert [n.split("-", 1)[1] for n in names] == ["data", "learn", "synthesis", "stimuli", "experiment", "analysis"]
+    expected = ["data", "learn", "synthesis", "stimuli", "experiment", "analysis"]
+    assert [n.split("-", 1)[1] for n in names] == expected
 
 
 def test_quick_main_job_writes_every_output(tmp_path, capsys):
