@@ -17,6 +17,10 @@ class ModelFileError(SynergyError, ValueError):
     """A model file is corrupt, of another version, or not a synergy-lab file."""
 
 
+class SynthesisError(SynergyError, ValueError):
+    """Bad arguments to the online generator."""
+
+
 class ConfigError(SynergyError, ValueError):
     """A TOML configuration is invalid. The message names the file and the key."""
 

@@ -2,6 +2,7 @@
 
 - :mod:`~synergy_core.synthesis.generator`: :class:`OnlineGenerator`, primitives + mapping +
   mixture (4.1) stepped for all avatars at once, with coupling, noise, morphing and triggers;
+  its state is saved and restored by :mod:`~synergy_core.synthesis.generator_state`;
 - :mod:`~synergy_core.synthesis.cycle_terms`: the generator's per-cycle terms and the
   heading-frame kinematics;
 - :mod:`~synergy_core.synthesis.morphing`: style and speed morphs (5.4, 5.5);

@@ -15,11 +15,8 @@ Every step of :class:`OnlineGenerator` advances all avatars at once (DESIGN.md 3
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
-from synergy_core.atomic import atomic_path
 from synergy_core.body.anatomy import find_joint
 from synergy_core.dynamics.integrate import check_step, rk4_step
 from synergy_core.dynamics.mapping import TWO_PI, SynergyMapping, delay_angles
@@ -28,9 +25,10 @@ from synergy_core.dynamics.primitives import (
     van_der_pol,
     van_der_pol_rate,
 )
-from synergy_core.errors import SynergyError
+from synergy_core.errors import SynthesisError
 from synergy_core.synthesis.cycle_terms import HeadingFrameKinematics, _fine_cycle, gait_cycle_terms
 from synergy_core.synthesis.flight import BallisticFootPlanter
+from synergy_core.synthesis.generator_state import GeneratorState
 from synergy_core.synthesis.heading import heading_bias
 from synergy_core.synthesis.morphing import blend_styles
 from synergy_core.synthesis.propagation import rotate_y
@@ -39,10 +37,6 @@ from synergy_core.synthesis.propagation import rotate_y
 ONE_SHOT_SHARE = 0.25
 #: Fastest speed-up over a style's natural gait frequency that the step check allows for.
 MAX_SPEED_FACTOR = 3.0
-
-
-class SynthesisError(SynergyError, ValueError):
-    """Bad arguments to the online generator."""
 
 
 def dof_index(dof_labels: list[str], skeleton) -> np.ndarray:
@@ -58,7 +52,7 @@ def dof_index(dof_labels: list[str], skeleton) -> np.ndarray:
     return out
 
 
-class OnlineGenerator:
+class OnlineGenerator(GeneratorState):
     """Real-time synthesis of N avatars from a learned SynergyModel.
 
     Parameters
@@ -358,76 +352,6 @@ class OnlineGenerator:
     def phase_state(self) -> np.ndarray:
         """State ``(y, y')`` of every avatar's first oscillator, shape (N, 2) (a view)."""
         return self.osc[:, 0, :]
-
-    def state_dict(self) -> dict[str, np.ndarray]:
-        """Copy of the complete dynamic state (oscillators, attractor, style, root)."""
-        state = {
-            "time": np.array(self.time),
-            "osc": self.osc.copy(),
-            "omega0": self._omega0.copy(),
-            "speed": self._speed.copy(),
-            "frequency": self._frequency.copy(),
-            "means": self.means.copy(),
-            "weights": self.weights.copy(),
-            "phi": self.phi.copy(),
-            "one_shot_weights": self._one_shot_weights.copy(),
-            "one_shot_shift": self._one_shot_shift.copy(),
-            "one_shot_rest": self._one_shot_rest.copy(),
-            "attractor": self.attractor.copy(),
-            "style_a": self._style_a.copy(),
-            "style_b": self._style_b.copy(),
-            "eta": self._eta.copy(),
-            "u": self._u.copy(),
-            "pulse": self._pulse.copy(),
-        }
-        state.update({f"planter.{k}": v for k, v in self.planter.state_dict().items()})
-        return state
-
-    def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
-        """Restore a state from :meth:`state_dict` (or :meth:`load_state`)."""
-        if np.shape(state["osc"]) != self.osc.shape:
-            raise SynthesisError(
-                f"state holds oscillators of shape {np.shape(state['osc'])}, "
-                f"this generator has {self.osc.shape}"
-            )
-        self.time = float(state["time"])
-        self.osc = np.array(state["osc"], float)
-        self._omega0 = np.array(state["omega0"], float)
-        self._speed = np.array(state["speed"], float)
-        self._frequency = np.array(state["frequency"], float)
-        self.means = np.array(state["means"], float)
-        self.weights = np.array(state["weights"], float)
-        self.phi = np.array(state["phi"], float)
-        self._phi_cells = self.mapping.table_phases(self.phi)
-        self._one_shot_weights = np.array(state["one_shot_weights"], float)
-        self._one_shot_shift = np.array(state["one_shot_shift"], float)
-        self._one_shot_rest = np.array(state["one_shot_rest"], float)
-        self.attractor = np.array(state["attractor"], float)
-        self._style_a = np.array(state["style_a"], np.intp)
-        self._style_b = np.array(state["style_b"], np.intp)
-        self._eta = np.array(state["eta"], float)
-        self._u = np.array(state["u"], float)
-        self._pulse = np.array(state["pulse"], float)
-        self.planter.load_state_dict(
-            {k[len("planter.") :]: v for k, v in state.items() if k.startswith("planter.")}
-        )
-
-    def save_state(self, path: str | Path) -> None:
-        """Write the state to an ``.npz`` file atomically."""
-        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-            np.savez(fh, **self.state_dict())
-
-    def load_state(self, path: str | Path) -> None:
-        """Read a state written by :meth:`save_state`."""
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                state = {k: data[k] for k in data.files}
-        except (OSError, ValueError) as err:
-            raise SynthesisError(f"cannot read generator state {path}: {err}") from None
-        missing = {"osc", "time", "attractor"} - set(state)
-        if missing:
-            raise SynthesisError(f"{path} is not a generator state (missing {sorted(missing)})")
-        self.load_state_dict(state)
 
     # -- the step --------------------------------------------------------------------------
     def first_oscillator_state(self, pacemaker: np.ndarray) -> np.ndarray:
