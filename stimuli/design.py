@@ -163,6 +163,10 @@ class Design:
         return out
 
 
+#: Most repetitions of one cell a design may ask for (each is a video file).
+MAX_REPETITIONS = 10_000
+
+
 def _fail(path: Path, key: str, problem: str):
     raise ConfigError(f"{path}: [{key}] {problem}")
 
@@ -207,8 +211,9 @@ def load_design(path: str | Path) -> Design:
     seed, reps = d.get("seed", 0), d.get("repetitions", 1)
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         _fail(path, "design.seed", f"must be a non-negative integer, got {seed!r}")
-    if not isinstance(reps, int) or isinstance(reps, bool) or reps < 1:
-        _fail(path, "design.repetitions", f"must be a positive integer, got {reps!r}")
+    if not isinstance(reps, int) or isinstance(reps, bool) or not 1 <= reps <= MAX_REPETITIONS:
+        _fail(path, "design.repetitions",
+              f"must be an integer from 1 to {MAX_REPETITIONS}, got {reps!r}")  # fmt: skip
 
     render = dict(RENDER_DEFAULTS)
     for key, value in raw.get("render", {}).items():

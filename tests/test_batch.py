@@ -187,6 +187,7 @@ def test_dask_cluster_gives_the_same_files(tmp_path):
         ('source = ["original"]', 'source = ["offline"]', "models.offline"),
         ("[styles]", "[style]", "unknown table"),
         ("seed = 7", "seed = -1", "design.seed"),
+        ("repetitions = {reps}", "repetitions = 1000000000000", "design.repetitions"),
         ('viewpoint = ["front", 90]', 'viewpoint = ["above"]', "factors.viewpoint"),
     ],
 )
