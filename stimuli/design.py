@@ -45,13 +45,13 @@ from __future__ import annotations
 import hashlib
 import itertools
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from stimuli.biofactors import BIOMOTION_FACTORS, biomotion_levels, name_parts
 from stimuli.camera import VIEWPOINTS
 from stimuli.limits import check_factor_numbers, check_render_numbers
+from synergy_core.config import read_toml
 from synergy_core.errors import ConfigError
 
 SOURCES = ("original", "offline", "online", "pca", "run")
@@ -193,12 +193,7 @@ def load_design(path: str | Path) -> Design:
     ConfigError
     """
     path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: design file not found") from None
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{path}: not valid TOML ({err})") from None
+    raw = read_toml(path, "design")
     known = {"design", "render", "factors", "styles", "models", "scenarios"}
     for key in raw:
         if key not in known:

@@ -21,10 +21,10 @@ the renderer's pixel positions into its own units.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from synergy_core.config import read_toml
 from synergy_core.errors import ConfigError
 
 KEYS = ("name", "width_cm", "distance_cm", "resolution", "gamma",
@@ -96,12 +96,7 @@ def load_monitor(path: str | Path) -> Monitor:
     ConfigError
     """
     path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: monitor file not found") from None
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{path}: not valid TOML ({err})") from None
+    raw = read_toml(path, "monitor")
     table = raw.get("monitor")
     if not isinstance(table, dict) or set(raw) != {"monitor"}:
         raise ConfigError(f"{path}: needs exactly one [monitor] table")

@@ -16,6 +16,8 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import tomllib
+from pathlib import Path
 
 import numpy as np
 
@@ -218,3 +220,24 @@ def fits_in_memory(n_bytes: float, what: str) -> None:
             f"{what} would need {n_bytes / 2**30:.3g} GiB of memory; {free / 2**30:.3g} GiB "
             "is available. Ask for less (shorter, fewer, smaller)."
         )
+
+
+def read_toml(path: Path, what: str) -> dict:
+    """The tables of a TOML file; a missing file or bad TOML is one error naming the file.
+
+    Parameters
+    ----------
+    path : Path
+    what : str
+        What the file is, for the message (``"design"``: "design file not found").
+
+    Raises
+    ------
+    ConfigError
+    """
+    try:
+        return tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: {what} file not found") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{path}: not valid TOML ({err})") from None
