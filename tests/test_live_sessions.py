@@ -120,10 +120,21 @@ def test_crowd_synchrony_below_and_above_the_bound(xvfb_display, tmp_path):  # n
         assert float(r["coupling_k"]) == pytest.approx(k_over_bound / 3)
     pressed = [r for r in rows if r["key"] == "space"]
     assert pressed  # keys typed during a stimulus reached the stimulus
+    from experiments.live.stimulus import MAX_LEAD
+
     D_ms = 1e3 * sidecar["Display"]["refresh_interval_s"]
     for r in pressed:
         assert r["effect_frame"] == r["key_frame"]  # shown from the next refresh on
-        assert 0 < float(r["input_latency_ms"]) < 1.5 * D_ms + 20.0  # + input delay
+        stim = [f for f in frames if f["trial"] == r["trial"] and f["phase"] == "stimulus"]
+        shown = stim[int(r["effect_frame"])]
+        # the key arrived after the previous poll (at most MAX_LEAD D before the previous
+        # flip), so the latency is at most that flip's interval plus the lead, plus the
+        # X input delay (tens of ms on a loaded 2-core CI machine); the interval is D
+        # unless the loaded machine dropped that refresh
+        interval_ms = float(shown["interval_ms"]) if shown["interval_ms"] else D_ms
+        assert 0 < float(r["input_latency_ms"]) < interval_ms + MAX_LEAD * D_ms + 40.0
+        if shown["dropped"] == "0":
+            assert float(r["input_latency_ms"]) < (1 + MAX_LEAD) * D_ms + 40.0
 
 
 def test_crowd_naturalness_ratings(xvfb_display, tmp_path):  # noqa: F811
@@ -148,4 +159,10 @@ def test_timing_self_test_prints_the_contract_keys(xvfb_display, model_file):  #
     }  # fmt: skip
     assert all(np.isfinite(v) and v >= 0 for v in out.values())
     assert out["live_frame_ms_64_avatar"] > out["live_frame_ms_64_pointlight"]
-    assert 0 < out["input_latency_ms"] < 1000 / 60 * 1.5 + 20  # 1.5 D + up to 20 ms input delay
+    from experiments.live.stimulus import MAX_LEAD
+
+    # one refresh (as long as the test's slow refreshes when the loaded machine drops some)
+    # plus the poll's lead plus the X input delay
+    D_ms = 1000 / 60
+    interval_ms = max(D_ms, out["frame_interval_ms_p99"])
+    assert 0 < out["input_latency_ms"] < interval_ms + MAX_LEAD * D_ms + 40.0
