@@ -92,3 +92,30 @@ def test_compiled_lane_speed_equals_the_array_form():
     np.minimum.at(clear, i, lane_clearance(phi[i], d, 2 * P.body_radius_m))
     assert np.isfinite(clear).sum() > 20 and (nav.speed < 1).any()
     assert np.array_equal(nav.speed, speed_factor(clear, P))
+
+
+def test_neighbour_list_holds_every_pair_within_the_cut_off_while_the_crowd_moves():
+    from synergy_core.crowd.neighbours import NeighbourList
+
+    pos, _, vel = crowd(n=300)
+    nl = NeighbourList(P.predict_range_m, skin=0.5)
+    dt = 1 / 60
+    for _ in range(40):  # 1.5 m/s at most: 0.025 m a step, a search every 10 steps or so
+        listed = nl.pairs(pos)
+        fresh = neighbour_pairs(pos, P.predict_range_m)
+        near = listed.within(P.predict_range_m)
+        assert set(zip(*np.sort([near.a, near.b], axis=0).tolist(), strict=True)) == set(
+            zip(*np.sort([fresh.a, fresh.b], axis=0).tolist(), strict=True)
+        )
+        assert listed.min_distance() == fresh.min_distance()
+        phi = np.full(len(pos), 0.3)
+        h = predict_collisions(phi, vel, listed, P)
+        assert np.allclose(h, predict_collisions(phi, vel, fresh, P), atol=1e-12)
+        pos = pos + dt * vel
+    assert 2 <= nl.searches <= 8  # searched again only after moving skin / 2
+    pos[7] += 0.3  # one avatar jumps more than skin / 2: searched at once
+    before = nl.searches
+    nl.pairs(pos)
+    assert nl.searches == before + 1
+    far = np.array([[0.0, 0.0], [8.2, 0.0]])  # within radius + skin only: no pair, no nearest
+    assert NeighbourList(8.0, 0.5).pairs(far).min_distance() == np.inf

@@ -37,10 +37,10 @@ from synergy_core.crowd.events import CrowdRecord, Following, Perturbation, Styl
 from synergy_core.crowd.navigation import (
     NavigationParams,
     heading_vector,
-    neighbour_pairs,
     turn_morph,
 )
 from synergy_core.crowd.navigator import Navigator
+from synergy_core.crowd.neighbours import NeighbourList
 from synergy_core.dynamics.convergence import angular_dispersion
 from synergy_core.dynamics.coupling import CouplingGraph, PeriodicDrive
 from synergy_core.dynamics.integrate import check_step, rk4_step
@@ -215,6 +215,8 @@ class Crowd:
             self.state = amp * np.stack([np.cos(phase0), -self.omega * np.sin(phase0)], axis=-1)
         check_step(self.dt, self._fastest_rate())
         self.velocities = np.zeros_like(self.positions)
+        self._everyone_coupled = np.array_equal(self.members, np.arange(n))
+        self.neighbours = NeighbourList(self.navigator.params.predict_range_m)
         self.min_distance_m = np.inf
         self.min_column_gap_m = np.inf
         self.dispersion: list[float] = []
@@ -333,7 +335,10 @@ class Crowd:
                 lead = state[self.leader]
             else:
                 lead = None if self.drive is None else self.drive.state(self.t)
-            out[self.members] = self.coupling.force(state[self.members], lead, self.t)
+            if self._everyone_coupled:  # graph node i is avatar i
+                out += self.coupling.force(state, lead, self.t)
+            else:
+                out[self.members] = self.coupling.force(state[self.members], lead, self.t)
         return out
 
     def oscillator_frequency(self) -> np.ndarray:
@@ -367,7 +372,10 @@ class Crowd:
 
     def _begin_step(self):
         """Neighbour pairs, the closest distance so far, style weights and frequencies."""
-        pairs = neighbour_pairs(self.positions, self.navigator.params.predict_range_m)
+        radius = self.navigator.params.predict_range_m
+        if self.neighbours.radius != radius:  # navigation parameters set after building
+            self.neighbours = NeighbourList(radius)
+        pairs = self.neighbours.pairs(self.positions)
         self.min_distance_m = min(self.min_distance_m, pairs.min_distance())
         self.weights = self._style_weights()
         self.omega = self._frequency()

@@ -78,20 +78,21 @@ def nearest_pair_distance(pos: np.ndarray, a: np.ndarray, b: np.ndarray) -> floa
 
 
 @nb.njit(cache=True, inline="always")
-def _repeller(cos_psi, sin_psi, vx, vz, norm, width, distance_term):
-    """Eq. 5.9 for an obstacle in floor direction (vx, vz) of length ``norm``.
+def _repeller(cos_psi, sin_psi, vx, vz, inv_norm, inv_2w2, distance_term):
+    """Eq. 5.9 for an obstacle in floor direction (vx, vz), ``inv_norm = 1 / |(vx, vz)|``.
 
     ``psi = phi - pass_bias``; the offset ``delta = wrap(bearing + pass_bias - phi)``
     has ``cos(delta) = (vx cos psi - vz sin psi) / norm`` and ``sin(delta) = -(vz cos
     psi + vx sin psi) / norm``, so the cut at ``|delta| >= pi / 2`` is ``cos(delta) <=
-    0`` and delta itself is ``atan(sin / cos)``. ``distance_term = d^2 / (2 s_d^2)``.
+    0`` and delta itself is ``atan(sin / cos)``. ``inv_2w2 = 1 / (2 w^2)`` for the
+    angular width w, ``distance_term = d^2 / (2 s_d^2)``.
     """
     c = vx * cos_psi - vz * sin_psi
     if c <= 0.0:
         return 0.0
     s = -vz * cos_psi - vx * sin_psi
     delta = np.arctan(s / c)
-    return -(s / norm) * np.exp(-(delta * delta) / (2.0 * width * width) - distance_term)
+    return -(s * inv_norm) * np.exp(-(delta * delta) * inv_2w2 - distance_term)
 
 
 @nb.njit(cache=True)
@@ -103,7 +104,9 @@ def heading_terms(
 
     Same definitions as :func:`~synergy_core.crowd.navigation.avoid_avatars` and
     :func:`~synergy_core.crowd.navigation.predict_collisions`; ``avoid`` and
-    ``predict`` switch the two terms on.
+    ``predict`` switch the two terms on. Pairs farther apart than ``predict_range``
+    (a neighbour list's spare pairs) are skipped. Distances are compared squared, so
+    square roots and divisions are taken only where a term needs them.
     """
     n = phi.shape[0]
     h_avoid = np.zeros(n)
@@ -111,17 +114,25 @@ def heading_terms(
     cos_psi = np.cos(phi - pass_bias)
     sin_psi = np.sin(phi - pass_bias)
     inv = 1.0 / (2.0 * sigma_d * sigma_d)
+    inv_2w2_pred = 1.0 / (2.0 * sigma_phi * sigma_phi)
+    avoid2 = avoid_range * avoid_range
+    predict2 = predict_range * predict_range
     for e in range(a.shape[0]):
         i, j = a[e], b[e]
         dx = pos[j, 0] - pos[i, 0]
         dz = pos[j, 1] - pos[i, 1]
-        dist = np.sqrt(dx * dx + dz * dz)
-        if avoid and dist <= avoid_range:
+        d2 = dx * dx + dz * dz
+        if d2 > predict2:  # a neighbour list's pair beyond the cut-off
+            continue
+        if avoid and d2 <= avoid2:
+            dist = np.sqrt(d2)
             # angular half-width of two body radii at this distance, added to s_phi
             w = sigma_phi + np.arcsin(min(max(2.0 * body_radius / max(dist, 1e-9), 0.0), 1.0))
-            term = dist * dist * inv
-            h_avoid[i] += _repeller(cos_psi[i], sin_psi[i], dx, dz, dist, w, term)
-            h_avoid[j] += _repeller(cos_psi[j], sin_psi[j], -dx, -dz, dist, w, term)
+            inv_2w2 = 1.0 / (2.0 * w * w)
+            term = d2 * inv
+            inv_d = 1.0 / dist
+            h_avoid[i] += _repeller(cos_psi[i], sin_psi[i], dx, dz, inv_d, inv_2w2, term)
+            h_avoid[j] += _repeller(cos_psi[j], sin_psi[j], -dx, -dz, inv_d, inv_2w2, term)
         if not predict:
             continue
         vx = vel[j, 0] - vel[i, 0]
@@ -132,17 +143,17 @@ def heading_terms(
             tau = -vd / vv
             mx = dx + vx * tau
             mz = dz + vz * tau
-            miss = np.sqrt(mx * mx + mz * mz)
-            if miss <= predict_range:
-                term = miss * miss * inv
+            miss2 = mx * mx + mz * mz
+            if miss2 <= predict2:
+                term = miss2 * inv
                 ax = dx + vel[j, 0] * tau
                 az = dz + vel[j, 1] * tau
-                norm = np.sqrt(ax * ax + az * az)
-                h_pred[i] += _repeller(cos_psi[i], sin_psi[i], ax, az, norm, sigma_phi, term)
+                inv_n = 1.0 / np.sqrt(ax * ax + az * az)
+                h_pred[i] += _repeller(cos_psi[i], sin_psi[i], ax, az, inv_n, inv_2w2_pred, term)
                 bx = vel[i, 0] * tau - dx
                 bz = vel[i, 1] * tau - dz
-                norm = np.sqrt(bx * bx + bz * bz)
-                h_pred[j] += _repeller(cos_psi[j], sin_psi[j], bx, bz, norm, sigma_phi, term)
+                inv_n = 1.0 / np.sqrt(bx * bx + bz * bz)
+                h_pred[j] += _repeller(cos_psi[j], sin_psi[j], bx, bz, inv_n, inv_2w2_pred, term)
     return h_avoid, h_pred
 
 

@@ -365,10 +365,13 @@ class CouplingGraph:
 
     def laplacian_product(self, states: np.ndarray) -> np.ndarray:
         """``L x`` over the avatar axis -2 of states (..., N, D), without forming L."""
-        if self._complete is not None:
+        if self._complete is not None:  # L = diag(m) (|m| - m m^T) for the members m
+            count = int(np.count_nonzero(self._complete))
+            if count == self.n:  # everyone: L x = N x - sum_j x_j
+                return count * states - np.sum(states, axis=-2, keepdims=True)
             m = self._complete.astype(float)[:, None]
             total = np.sum(m * states, axis=-2, keepdims=True)
-            return m * (m.sum() * states - total)
+            return m * (count * states - total)
         x = np.moveaxis(states, -2, 0)
         flat = x.reshape(self.n, -1)
         lx = self._degree[:, None] * flat - self._sparse @ flat
