@@ -28,11 +28,13 @@ process with ``synergy bench bvh`` (median of 7 runs, a shared 2-core machine),
 under heavier load); ``bvhio.readAsHierarchy``, which also builds the transform
 tree, took 16 s. And bvhio's object graph would still have to be converted to
 arrays. Here the header is parsed token by token (about a hundred lines) and the
-``MOTION`` block in one go by numpy's C text reader (``np.loadtxt``); values per
-line are counted with vectorised byte arithmetic, so that a short or long frame
-line is reported with its line and frame number; the Euler angles of all joints
-with the same rotation order are converted in one vectorised call. Every defect
-raises :class:`DataFormatError` naming the file and the line (or frame).
+``MOTION`` block in one go by a compiled exact parser over the file's bytes
+(:mod:`synergy_core.io.bvh_frames`); what it cannot read exactly goes to numpy's C
+text reader (``np.loadtxt``), with values per line counted by vectorised byte
+arithmetic, so that a short or long frame line is reported with its line and frame
+number. The Euler angles of all joints are turned into matrices by one compiled
+loop over the frames (sines and cosines vectorised). Every defect raises
+:class:`DataFormatError` naming the file and the line (or frame).
 """
 
 from __future__ import annotations
@@ -45,10 +47,9 @@ from pathlib import Path
 import numpy as np
 
 from synergy_core.body.motion import Motion
-from synergy_core.body.rotations import euler_to_matrix
 from synergy_core.body.skeleton import Skeleton
 from synergy_core.errors import DataFormatError
-from synergy_core.io.plausible import check_angles, check_positions
+from synergy_core.io.plausible import MAX_ANGLE_DEG, check_angles, check_positions
 
 CHANNEL_NAMES = tuple(f"{a}{kind}" for kind in ("position", "rotation") for a in "XYZ")
 _CANONICAL = {c.lower(): c for c in CHANNEL_NAMES}
@@ -405,13 +406,16 @@ def _build_motion(path: Path, joints: list[_Joint], values: np.ndarray, frame_ti
     rotations = np.empty((F, J, 3, 3))  # every joint's rotation is written below
     root = np.broadcast_to(offsets[0], (F, 3)).copy()
     translations = None  # (F, J, 3), only for rigs with position channels below the root
-    by_order: dict[str, tuple[list[int], list[list[int]]]] = {}  # order -> joints, columns
+    # rotation channels in file order: their columns and axes, joint q's from starts[q]
+    columns: list[int] = []
+    axes: list[int] = []
+    starts, turned = [0], []
     column = 0
     for j, joint in enumerate(joints):
-        rot_cols = []
         for c, name in enumerate(joint.channels, column):
             if name.endswith("rotation"):
-                rot_cols.append(c)
+                columns.append(c)
+                axes.append("XYZ".index(name[0]))
             elif j == 0:
                 root[:, "XYZ".index(name[0])] = values[:, c] * scale
             else:
@@ -419,25 +423,19 @@ def _build_motion(path: Path, joints: list[_Joint], values: np.ndarray, frame_ti
                     translations = np.broadcast_to(offsets, (F, J, 3)).copy()
                 translations[:, j, "XYZ".index(name[0])] = values[:, c] * scale
         column += len(joint.channels)
-        if rot_cols:
-            order = "".join(c[0] for c in joint.channels if c.endswith("rotation"))
-            js, cols = by_order.setdefault(order, ([], []))
-            js.append(j)
-            cols.append(rot_cols)
-    turned = [j for js, _ in by_order.values() for j in js]
-    rotations[:, np.setdiff1d(np.arange(J), turned)] = np.eye(3)  # joints without rotation
-    if by_order:
-        rot = np.concatenate([np.ravel(c) for _, c in by_order.values()]).astype(int)
-        check_angles(str(path), values[:, rot], 1.0 / frame_time, rot)
-    # one vectorised Euler conversion per rotation order, over all frames and joints
-    for order, (js, cols) in by_order.items():
-        if len(order) == 3:  # compiled (the same product as euler_to_matrix)
-            from synergy_core.io.bvh_frames import euler_rotations
+        if len(columns) > starts[-1]:
+            turned.append(j)
+            starts.append(len(columns))
+    for j in np.setdiff1d(np.arange(J), turned):  # joints without rotation
+        rotations[:, j] = np.eye(3)
+    if turned:
+        from synergy_core.io.bvh_frames import euler_rotations  # numba: loaded when reading
 
-            axes = np.array(["XYZ".index(a) for a in order])
-            euler_rotations(values, np.array(js), np.array(cols), axes, rotations)
-        else:
-            rotations[:, js] = euler_to_matrix(np.deg2rad(values[:, np.array(cols)]), order)
+        cols = np.array(columns)
+        bad = euler_rotations(values, cols, np.array(axes), np.array(starts), np.array(turned),
+                              MAX_ANGLE_DEG, rotations)  # fmt: skip
+        if bad >= 0:  # an angle beyond the bound: the check (same bound) names it
+            check_angles(str(path), values[:, cols], 1.0 / frame_time, cols)
     root_positions = check_positions(str(path), root - offsets[0],
                                      1.0 / frame_time, "the root", repair=repair)  # fmt: skip
     local = translations
