@@ -39,6 +39,15 @@ def test_three_anechoic_sources_match_six_principal_components(deepmimic_data, a
     assert anechoic3.q_ > pca3.q_ + 0.1
 
 
+def test_three_source_fit_converges_and_is_no_worse_than_before(anechoic3):
+    """The default fit (3 starts, random_state=0) reaches the tolerance, and its Q is not
+    below the 0.908612 of the code before the Fourier-domain alternation and the
+    screening of starts (commit 3009757; it stopped there at max_iter=100)."""
+    assert anechoic3.converged_ and anechoic3.n_iter_ < anechoic3.max_iter
+    assert anechoic3.q_ >= 0.908612
+    assert anechoic3.q_ == pytest.approx(anechoic3.restart_q_.max(), abs=1e-9)
+
+
 def test_a_left_out_style_is_fitted_with_the_sources_fixed(deepmimic_data):
     gait = deepmimic_data.gait
     train = gait.subset([s for s in gait.styles if s != "walker/turn_left1"])

@@ -6,7 +6,9 @@ by default); the report gives the median seconds in CPU time of the fitting thre
 (wall clock beside: on a shared machine it counts the other processes too), the
 ratio to PCA's median for the same n (measured in the same run), the total anechoic
 time for all n, and for every anechoic fit whether its kept start reached the
-tolerance (``converged``) and how many of its restarts did.
+tolerance (``converged``; a stop at ``max_iter`` is reported there instead of warned),
+its alternations and how many of its restarts did (the starts dropped after the
+screening alternations count only where they converged within them).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+import warnings
 
 import numpy as np
 
@@ -37,6 +40,8 @@ def register(sub) -> None:
 def measure(X: np.ndarray, n_range, repeats: int, restarts: int) -> dict:
     """Median fit seconds per method and n on the matrix X (m, T): CPU and wall time,
     and the anechoic fits' convergence (``converged``, ``restarts_converged``, ``q``)."""
+    from sklearn.exceptions import ConvergenceWarning
+
     from synergy_core.demixing.evaluation import METHODS, make_estimator
 
     cpu: dict[str, dict[int, float]] = {m: {} for m in METHODS}
@@ -51,7 +56,9 @@ def measure(X: np.ndarray, n_range, repeats: int, restarts: int) -> dict:
                 kwargs = {"n_restarts": restarts} if method == "anechoic" else {}
                 est = make_estimator(method, n, 0, **kwargs)
                 c0, w0 = time.thread_time(), time.perf_counter()
-                est.fit(X)
+                with warnings.catch_warnings():  # a stop at max_iter goes into "converged"
+                    warnings.simplefilter("ignore", ConvergenceWarning)
+                    est.fit(X)
                 times[method].append(time.thread_time() - c0)
                 walls[method].append(time.perf_counter() - w0)
                 if method == "anechoic":

@@ -9,12 +9,15 @@ linearly within +-max_delay samples, zeros shifted in.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
+from sklearn.exceptions import ConvergenceWarning
 
 from synergy_core.demixing.base import DemixingBase
 from synergy_core.demixing.delays import fit_delay_weight, refit_weights
+from synergy_core.demixing.fourier_fit import Alternation, alternate_periodic
 from synergy_core.demixing.initialise import nmf_start, pca_start
 from synergy_core.demixing.pairs import pair_sweep
 from synergy_core.demixing.shifts import circular_shift, shifted_sources
@@ -41,13 +44,18 @@ class AnechoicDemixing(DemixingBase):
         Keep only harmonics 1..n_harmonics of the periodic sources (smooth sources);
         default all below Nyquist.
     n_restarts : int
-        Independent starts; the one with the smallest residual is kept.
+        Independent starts. Each runs ``screen_iter`` alternations; the one with the
+        smallest residual then goes on (up to ``max_iter`` alternations in all) and is
+        kept.
     init : {"nmf+pca", "nmf"}
         "nmf": every start from the NMF of the power spectra with random phases and
         delays (DESIGN.md 2, step 1). "nmf+pca": the first start from the leading
         principal components (zero delays), the others as "nmf".
     max_iter : int
-        Largest number of alternations per start.
+        Largest number of alternations of the kept start (screening included).
+    screen_iter : int
+        Alternations of every start before all but the best are dropped; at least
+        ``max_iter``: every start runs to the end.
     tol : float
         Stop when the relative change of ||X - O||_F falls below ``tol``.
     pair_sweeps : int
@@ -70,11 +78,12 @@ class AnechoicDemixing(DemixingBase):
     n_iter_ : int
         Alternations of the kept start.
     converged_ : bool
-        Whether the kept start reached the tolerance (False: it stopped at ``max_iter``).
+        Whether the kept start reached the tolerance (False: it stopped at ``max_iter``,
+        and ``fit`` warned with a :class:`~sklearn.exceptions.ConvergenceWarning`).
     restart_q_ : ndarray, shape (n_restarts,)
-        Q reached by every start.
+        Q reached by every start (a dropped start: Q after its screening).
     restart_converged_ : ndarray of bool, shape (n_restarts,)
-        Whether each start reached the tolerance before ``max_iter``.
+        Whether each start reached the tolerance (a dropped start: during its screening).
 
     Notes
     -----
@@ -94,7 +103,8 @@ class AnechoicDemixing(DemixingBase):
         n_harmonics: int | None = None,
         n_restarts: int = 3,
         init: str = "nmf+pca",
-        max_iter: int = 100,
+        max_iter: int = 300,
+        screen_iter: int = 10,
         tol: float = 1e-4,
         pair_sweeps: int = 2,
         random_state: int | None = None,
@@ -106,6 +116,7 @@ class AnechoicDemixing(DemixingBase):
         self.n_restarts = n_restarts
         self.init = init
         self.max_iter = max_iter
+        self.screen_iter = screen_iter
         self.tol = tol
         self.pair_sweeps = pair_sweeps
         self.random_state = random_state
@@ -132,8 +143,8 @@ class AnechoicDemixing(DemixingBase):
     def _check_params(self) -> None:
         if self.init not in INITS:
             raise DemixingInputError(f"init must be one of {INITS}, got {self.init!r}")
-        if int(self.n_restarts) < 1 or int(self.max_iter) < 1:
-            raise DemixingInputError("n_restarts and max_iter must be >= 1")
+        if min(int(self.n_restarts), int(self.max_iter), int(self.screen_iter)) < 1:
+            raise DemixingInputError("n_restarts, max_iter and screen_iter must be >= 1")
         if self.n_harmonics is not None and int(self.n_harmonics) < 1:
             raise DemixingInputError(f"n_harmonics must be >= 1, got {self.n_harmonics}")
 
@@ -147,39 +158,53 @@ class AnechoicDemixing(DemixingBase):
         T = X.shape[1]
         max_delay = self._max_delay(T)
         rng = np.random.default_rng(self.random_state)
-        best, restart_q, restart_converged = None, [], []
-        for r in range(int(self.n_restarts)):
-            if r == 0 and self.init == "nmf+pca":
-                start = pca_start(Xc, self.n_sources)
-            else:
-                start = nmf_start(Xc, self.n_sources, periodic, max_delay, self.n_harmonics, rng)
-            result = self._alternate(Xc, *start, periodic, max_delay)
-            restart_q.append(1.0 - result[3] / np.linalg.norm(Xc))
-            restart_converged.append(result[5])
-            if best is None or result[3] < best[3]:
-                best = result
-        sources, weights, delays, _, n_iter, converged = best
-        sources, weights, delays = _canonical(sources, weights, delays, periodic)
+        starts = [
+            pca_start(Xc, self.n_sources)
+            if r == 0 and self.init == "nmf+pca"
+            else nmf_start(Xc, self.n_sources, periodic, max_delay, self.n_harmonics, rng)
+            for r in range(int(self.n_restarts))
+        ]
+        screen = min(int(self.screen_iter), int(self.max_iter))
+        runs = [self._run(Xc, start, periodic, max_delay, screen) for start in starts]
+        kept = int(np.argmin([run.error for run in runs]))
+        best = runs[kept]
+        if not best.converged and best.n_iter < int(self.max_iter):
+            more = self._run(Xc, (best.sources, best.weights, best.delays), periodic, max_delay,
+                             int(self.max_iter) - best.n_iter)
+            more.n_iter += best.n_iter
+            best = runs[kept] = more
+        sources, weights, delays = _canonical(best.sources, best.weights, best.delays, periodic)
         self._finish_fit(X, sources, weights, delays, periodic)
-        self.n_iter_ = n_iter
-        self.converged_ = bool(converged)
-        self.restart_q_ = np.asarray(restart_q)
-        self.restart_converged_ = np.asarray(restart_converged, bool)
+        self.n_iter_ = best.n_iter
+        self.converged_ = bool(best.converged)
+        self.restart_q_ = 1.0 - np.array([run.error for run in runs]) / np.linalg.norm(Xc)
+        self.restart_converged_ = np.array([run.converged for run in runs], bool)
+        if not self.converged_:
+            warnings.warn(
+                f"anechoic fit with {self.n_sources} sources stopped at max_iter={self.max_iter} "
+                f"before the relative change of the residual fell below tol={self.tol}",
+                ConvergenceWarning, stacklevel=2,
+            )
         return self
 
-    def _alternate(self, Xc, sources, weights, delays, periodic, max_delay):
-        """Alternate steps 2a-2c of DESIGN.md 2 until the residual stops improving.
+    def _run(self, Xc, start, periodic, max_delay, max_iter: int) -> Alternation:
+        """Up to ``max_iter`` alternations from ``start`` (sources, weights, delays):
+        in the Fourier domain when every source is periodic, else in the time domain."""
+        if periodic.all():
+            return alternate_periodic(Xc, *start, self.n_harmonics, max_iter, self.tol,
+                                      int(self.pair_sweeps))
+        return self._alternate(Xc, *start, periodic, max_delay, max_iter)
 
-        Returns sources, weights, delays, residual norm, iterations, and whether the
-        tolerance was reached (else the loop stopped at ``max_iter``).
-        """
+    def _alternate(self, Xc, sources, weights, delays, periodic, max_delay, max_iter):
+        """Alternate steps 2a-2c of DESIGN.md 2 until the residual stops improving
+        (time domain, for models with non-periodic sources)."""
         sources, weights, delays = sources.copy(), weights.copy(), delays.copy()
         P, Q = np.flatnonzero(periodic), np.flatnonzero(~periodic)
         C = weights[:, :, None] * shifted_sources(sources, delays, periodic)  # (m, n, T)
         err_prev = np.linalg.norm(Xc - C.sum(axis=1))
         n_iter = escapes = 0
         converged = False
-        while n_iter < int(self.max_iter):
+        while n_iter < max_iter:
             n_iter += 1
             _delay_weight_pass(Xc, sources, weights, delays, C, periodic, max_delay)
             if P.size:
@@ -208,7 +233,7 @@ class AnechoicDemixing(DemixingBase):
                     continue
             if converged:
                 break
-        return sources, weights, delays, err_prev, n_iter, converged
+        return Alternation(sources, weights, delays, err_prev, n_iter, converged)
 
     def _fit_rows_centred(self, Xc):
         """Delays and weights of new rows by alternating step 2a, then a joint weight fit."""

@@ -1,4 +1,5 @@
-"""Compiled Newton refinement of circular delays (numba), for :mod:`.delays` (step 2a).
+"""Compiled delay searches (numba): the Newton refinement of circular delays for
+:mod:`.delays` and :mod:`.fourier_fit` (step 2a), and the joint lag grid of :mod:`.pairs`.
 
 The continuous circular cross-correlation of each row with the source and its first
 two derivatives in the lag, ``c(t) = sum_k Re(Z_k exp(1j omega_k t))``, are summed
@@ -96,3 +97,43 @@ def newton_rows(Z, k, T, tau, n_steps):
                 cur[1, i] = new[1, i]
                 cur[2, i] = new[2, i]
     return tau, cur[0].copy()
+
+
+@nb.njit(cache=True)
+def best_lag_pairs(ca, cb, rho, Ej, Ek, det):
+    """Best lag pair (a, b) of every row on the whole (T, T) grid (:mod:`.pairs`), without
+    the (m, T, T) array: gain = (E_k c_a^2 - 2 rho c_a c_b + E_j c_b^2) / det, the
+    first maximum in a-major order as ``np.argmax`` over the flattened grid gives it.
+
+    Parameters
+    ----------
+    ca, cb : ndarray, shape (m, T)
+        Cross-correlations of the rows with s_j and s_k at every lag.
+    rho, det : ndarray, shape (T,)
+        <s_j(. - a), s_k(. - b)> and E_j E_k - rho^2 (bounded below) at d = (a - b) mod T.
+    Ej, Ek : float
+        Energies of s_j and s_k.
+
+    Returns
+    -------
+    a, b : ndarray of int, shape (m,)
+    gain : ndarray, shape (m,)
+    """
+    m, T = ca.shape
+    best_a = np.zeros(m, np.int64)
+    best_b = np.zeros(m, np.int64)
+    best = np.empty(m)
+    for i in range(m):
+        top = -np.inf
+        for a in range(T):
+            A = ca[i, a]
+            for b in range(T):
+                B = cb[i, b]
+                d = (a - b) % T
+                g = (Ek * A**2 - 2 * rho[d] * A * B + Ej * B**2) / det[d]
+                if g > top:
+                    top = g
+                    best_a[i] = a
+                    best_b[i] = b
+        best[i] = top
+    return best_a, best_b, best

@@ -10,7 +10,7 @@ cheap from three circular cross-correlations,
     ||r||^2 - min ||r - u s_j(. - a) - v s_k(. - b)||^2
         = (E_k c_a^2 - 2 rho c_a c_b + E_j c_b^2) / (E_j E_k - rho^2),
 
-evaluated on the whole (T, T) grid at once, for all rows.
+evaluated on the whole (T, T) grid for all rows (compiled, :mod:`.delay_kernels`).
 """
 
 from __future__ import annotations
@@ -42,19 +42,13 @@ def best_pair_lags(R: np.ndarray, s_j: np.ndarray, s_k: np.ndarray):
     gain : ndarray, shape (m,)
         ||r||^2 minus the smallest residual^2 over all lag pairs.
     """
-    T = R.shape[1]
+    from synergy_core.demixing.delay_kernels import best_lag_pairs  # numba only when fitting
+
     ca, cb = _cc(R, s_j), _cc(R, s_k)  # (m, T)
-    rho_d = _cc(s_k[None], s_j)[0]  # rho(d) = sum_u s_k(u) s_j(u - d), d = a - b
-    a = np.arange(T)[:, None]
-    b = np.arange(T)[None, :]
-    rho = rho_d[(a - b) % T]  # (T, T)
-    Ej, Ek = s_j @ s_j, s_k @ s_k
+    rho = _cc(s_k[None], s_j)[0]  # rho(d) = sum_u s_k(u) s_j(u - d), d = a - b
+    Ej, Ek = float(s_j @ s_j), float(s_k @ s_k)
     det = np.maximum(Ej * Ek - rho**2, 1e-12 * Ej * Ek)
-    A, B = ca[:, :, None], cb[:, None, :]
-    gain = (Ek * A**2 - 2 * rho * A * B + Ej * B**2) / det  # (m, T, T)
-    flat = np.argmax(gain.reshape(R.shape[0], -1), axis=1)
-    ia, ib = np.divmod(flat, T)
-    return ia, ib, gain.reshape(R.shape[0], -1)[np.arange(R.shape[0]), flat]
+    return best_lag_pairs(ca, cb, rho, Ej, Ek, det)
 
 
 def pair_sweep(Xc, sources, weights, delays, C, periodic) -> bool:
