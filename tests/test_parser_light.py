@@ -35,3 +35,14 @@ def test_help_names_every_command_as_available():
     assert "unavailable" not in out.stdout, out.stdout
     for name in ("analyze", "convergence", "simulate", "stimuli"):
         assert name in out.stdout
+
+
+def test_building_the_parser_loads_no_renderer_module():
+    """``synergy bench render`` registers without its renderer (stimuli.bench_render)."""
+    code = (
+        "import sys, synergy_core.cli; synergy_core.cli.build_parser(); "
+        "print(sorted(m for m in sys.modules if m in {'stimuli.bench_render', "
+        "'stimuli.render', 'stimuli.figures', 'stimuli.puppet', 'stimuli.skin'}))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout
