@@ -10,6 +10,7 @@ from synergy_core.crowd.navigation import (
     bearing,
     heading_vector,
     lane_clearance,
+    nearest_in_lane,
     neighbour_pairs,
     predict_collisions,
     repeller,
@@ -98,7 +99,7 @@ def test_neighbour_list_holds_every_pair_within_the_cut_off_while_the_crowd_move
     from synergy_core.crowd.neighbours import NeighbourList
 
     pos, _, vel = crowd(n=300)
-    nl = NeighbourList(P.predict_range_m, skin=0.5)
+    nl = NeighbourList(P.predict_range_m, skin=0.5, close_radius=2.0)
     dt = 1 / 60
     for _ in range(40):  # 1.5 m/s at most: 0.025 m a step, a search every 10 steps or so
         listed = nl.pairs(pos)
@@ -107,8 +108,13 @@ def test_neighbour_list_holds_every_pair_within_the_cut_off_while_the_crowd_move
         assert set(zip(*np.sort([near.a, near.b], axis=0).tolist(), strict=True)) == set(
             zip(*np.sort([fresh.a, fresh.b], axis=0).tolist(), strict=True)
         )
-        assert listed.min_distance() == fresh.min_distance()
         phi = np.full(len(pos), 0.3)
+        assert listed.min_distance() == fresh.min_distance()
+        close, short = listed.near(2.0).within(2.0), fresh.within(2.0)
+        assert len(listed.near(2.0)) < len(listed) and len(close) == len(short)
+        assert np.array_equal(
+            nearest_in_lane(phi, listed, 2.0, 0.5), nearest_in_lane(phi, fresh, 2.0, 0.5)
+        )
         h = predict_collisions(phi, vel, listed, P)
         assert np.allclose(h, predict_collisions(phi, vel, fresh, P), atol=1e-12)
         pos = pos + dt * vel

@@ -216,7 +216,8 @@ class Crowd:
         check_step(self.dt, self._fastest_rate())
         self.velocities = np.zeros_like(self.positions)
         self._everyone_coupled = np.array_equal(self.members, np.arange(n))
-        self.neighbours = NeighbourList(self.navigator.params.predict_range_m)
+        params = self.navigator.params
+        self.neighbours = NeighbourList(params.predict_range_m, close_radius=params.slow_distance_m)
         self.min_distance_m = np.inf
         self.min_column_gap_m = np.inf
         self.dispersion: list[float] = []
@@ -372,9 +373,11 @@ class Crowd:
 
     def _begin_step(self):
         """Neighbour pairs, the closest distance so far, style weights and frequencies."""
-        radius = self.navigator.params.predict_range_m
-        if self.neighbours.radius != radius:  # navigation parameters set after building
-            self.neighbours = NeighbourList(radius)
+        p = self.navigator.params
+        if (self.neighbours.radius, self.neighbours.close_radius) != (
+            p.predict_range_m, min(p.slow_distance_m, p.predict_range_m)
+        ):  # navigation parameters set after building
+            self.neighbours = NeighbourList(p.predict_range_m, close_radius=p.slow_distance_m)
         pairs = self.neighbours.pairs(self.positions)
         self.min_distance_m = min(self.min_distance_m, pairs.min_distance())
         self.weights = self._style_weights()

@@ -220,6 +220,12 @@ class Pairs:
         The two avatars of each pair.
     nearest : float, optional
         The smallest distance of a pair, metres, if known (else computed on demand).
+    cut : float, optional
+        Metres: the pairs hold every pair closer than ``cut`` and may hold farther
+        ones too (a neighbour list's, :mod:`synergy_core.crowd.neighbours`); the nearest
+        distance is then that of the pairs within ``cut`` (``inf`` if none).
+    close : tuple of (float, Pairs), optional
+        ``(radius, pairs)``: a shorter list holding every pair closer than ``radius``.
 
     Attributes
     ----------
@@ -232,12 +238,20 @@ class Pairs:
     """
 
     def __init__(
-        self, positions: np.ndarray, a: np.ndarray, b: np.ndarray, nearest: float | None = None
+        self,
+        positions: np.ndarray,
+        a: np.ndarray,
+        b: np.ndarray,
+        nearest: float | None = None,
+        cut: float | None = None,
+        close: tuple[float, Pairs] | None = None,
     ) -> None:
         self.positions = positions
         self.a = a
         self.b = b
         self._nearest = nearest
+        self.cut = cut
+        self.close = close
 
     @cached_property
     def i(self) -> np.ndarray:
@@ -261,8 +275,22 @@ class Pairs:
     def min_distance(self) -> float:
         """Smallest distance between the avatars of a pair, metres (inf without pairs)."""
         if self._nearest is None:
-            self._nearest = _kernels().nearest_pair_distance(self.positions, self.a, self.b)
+            near = self.near(0.0)
+            if near is not self:  # the short list has it when it is within its radius
+                d = near.min_distance()
+                if d <= self.close[0]:
+                    self._nearest = d
+                    return d
+            d = _kernels().nearest_pair_distance(self.positions, self.a, self.b)
+            self._nearest = np.inf if self.cut is not None and d > self.cut else d
         return float(self._nearest)
+
+    def near(self, radius: float) -> Pairs:
+        """Pairs holding every pair closer than ``radius`` metres: the short list when
+        there is one that reaches that far, else these."""
+        if self.close is not None and radius <= self.close[0]:
+            return self.close[1]
+        return self
 
     def within(self, radius: float) -> Pairs:
         """The pairs closer than ``radius`` metres."""
@@ -376,8 +404,9 @@ def nearest_in_lane(
 ) -> np.ndarray:
     """Per avatar, the smallest :func:`lane_clearance` over the pairs closer than
     ``radius`` metres (both orders of each pair; compiled), ``inf`` if none; shape (N,)."""
+    near = pairs.near(radius)
     return _kernels().lane_clearance_min(
-        np.ascontiguousarray(heading, dtype=float), pairs.positions, pairs.a, pairs.b,
+        np.ascontiguousarray(heading, dtype=float), near.positions, near.a, near.b,
         float(radius), float(lane_half_width),
     )
 

@@ -27,6 +27,9 @@ class NeighbourList:
     skin : float
         Extra search distance, metres; the list is searched again once an avatar
         has moved ``skin / 2`` since the last search.
+    close_radius : float
+        Also keeps the shorter list of the pairs within ``close_radius`` (+ skin), for
+        the short-range work (nearest distance, the lane ahead; :meth:`Pairs.near`).
 
     Attributes
     ----------
@@ -34,24 +37,27 @@ class NeighbourList:
         Number of cell searches so far.
     """
 
-    def __init__(self, radius: float, skin: float = 0.5) -> None:
+    def __init__(self, radius: float, skin: float = 0.5, close_radius: float = 2.0) -> None:
         self.radius = float(radius)
         self.skin = float(skin)
+        self.close_radius = min(float(close_radius), self.radius)
         self.searches = 0
         self._at: np.ndarray | None = None
-        self._a = self._b = np.zeros(0, np.int64)
+        self._a = self._b = self._ca = self._cb = np.zeros(0, np.int64)
 
     def pairs(self, positions: np.ndarray) -> Pairs:
         """The pairs at ``positions`` (N, 2) metres: every pair closer than ``radius``,
-        possibly with some closer than ``radius + skin``; the nearest distance is that of
-        the pairs within ``radius`` (``inf`` if none)."""
+        possibly with some closer than ``radius + skin`` (see :class:`Pairs` ``cut``)."""
         positions = np.ascontiguousarray(positions, dtype=float)
         if self._stale(positions):
             found = neighbour_pairs(positions, self.radius + self.skin)
             self._at, self._a, self._b = positions.copy(), found.a, found.b
+            d = positions[found.b] - positions[found.a]
+            k = np.einsum("pa,pa->p", d, d) <= (self.close_radius + self.skin) ** 2
+            self._ca, self._cb = found.a[k], found.b[k]
             self.searches += 1
-        nearest = Pairs(positions, self._a, self._b).min_distance()
-        return Pairs(positions, self._a, self._b, nearest if nearest <= self.radius else np.inf)
+        close = Pairs(positions, self._ca, self._cb, cut=self.close_radius)
+        return Pairs(positions, self._a, self._b, cut=self.radius, close=(self.close_radius, close))
 
     def _stale(self, positions: np.ndarray) -> bool:
         """True when the list must be searched again (first use, other avatars, a move
