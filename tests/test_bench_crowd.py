@@ -21,3 +21,10 @@ def test_bench_crowd_json_contract(capsys):
 def test_bench_crowd_bad_sizes_are_one_clear_error(capsys):
     assert main(["bench", "crowd", "--avatars", "10,x"]) == 2
     assert "--avatars" in capsys.readouterr().err
+
+
+def test_bench_crowd_without_the_memory_run(capsys):
+    argv = ["bench", "crowd", "--avatars", "64,128", "--steps", "1", "--repeats", "1"]
+    assert main([*argv, "--rss-avatars", "0", "--json"]) == 0  # "0: skip", as --help says
+    report = json.loads(capsys.readouterr().out)
+    assert report["peak_rss_mb"] is None and report["rss_avatars"] is None

@@ -40,7 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    default=3, help="timed runs per size (median)")  # fmt: skip
     p.add_argument("--body", choices=("none", "generator"), default="none",
                    help="no body (Hopf phases only) or online-synthesised walkers")
-    p.add_argument("--rss-avatars", type=option(1, 10**6, integer=True), default=10000,
+    p.add_argument("--rss-avatars", type=option(0, 10**6, integer=True), default=10000,
                    help="crowd size of the peak-memory measurement (0: skip)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_bench)
