@@ -39,7 +39,7 @@ def test_offline_error_is_clear(tmp_path, monkeypatch):
 
 
 def test_unknown_dataset_lists_known():
-    known = "known datasets: asf-amc, bvh-rigs, deepmimic, plug-in-gait, walk-take"
+    known = "known datasets: amp-humanoid, asf-amc, bvh-rigs, deepmimic, plug-in-gait, walk-take"
     with pytest.raises(DatasetError, match=known):
         datasets.spec("mocap-of-nowhere")
 

@@ -76,7 +76,8 @@ def test_joint_map_file_fixes_roles_everywhere(capsys, anonymous, tmp_path):
 
 @pytest.mark.parametrize("clip", ["deepmimic:walker/0walk_forward", "walk-take:test3",
                                   "asf-amc:test", "bvh-rigs:test_freebvh",
-                                  "bvh-rigs:test_mocapbank", "plug-in-gait:dynamic"])
+                                  "bvh-rigs:test_mocapbank", "plug-in-gait:dynamic",
+                                  "amp-humanoid:humanoid_walk"])
 def test_point_light_render_of_every_real_rig(clip, tmp_path, capsys):
     out = tmp_path / "pl.mp4"
     argv = ["stimuli", "render", clip, "--mode", "pointlight", "--size", "64x48",

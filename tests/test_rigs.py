@@ -1,4 +1,4 @@
-"""Joint maps of every common rig: real files of six conventions (four of them walking),
+"""Joint maps of every common rig: real files of seven conventions (five of them walking),
 renamed real takes for rigs with no public file, and the geometry rules on meaningless
 joint names."""
 
@@ -22,11 +22,13 @@ REAL = {
     "long take": ("walk-take", "test", 1800),
     "CMU ASF/AMC": ("asf-amc", "test", None),
     "Plug-in Gait C3D": ("plug-in-gait", "dynamic", None),
+    "Isaac Lab AMP humanoid": ("amp-humanoid", "humanoid_walk", None),
     "Mixamo BVH": ("bvh-rigs", "test_freebvh", None),
     "mocapbank BVH": ("bvh-rigs", "test_mocapbank", None),
     "standing take": ("walk-take", "test3", 600),
 }
-WALKING = ("deepmimic", "long take", "CMU ASF/AMC", "Plug-in Gait C3D")
+WALKING = ("deepmimic", "long take", "CMU ASF/AMC", "Plug-in Gait C3D",
+           "Isaac Lab AMP humanoid")
 LEGS_ONLY = ("Plug-in Gait C3D",)  # a lower-body marker set: no arms, no head
 
 

@@ -220,9 +220,9 @@ def detect_cycles(
     and ``P`` the period in frames; frame indices past the end wrap around.
     For a take, cycles whose period lies outside [min_period_s, max_period_s] or in
     which the other foot does not strike exactly once are dropped (starts, stops,
-    standing), and so are isolated cycles (walking bouts need at least two; a clip
-    whose only cycle the other foot's only cycle overlaps is a gait-lab walkway trial,
-    one stride per foot, and keeps it) and
+    standing), and so are isolated cycles (walking bouts need at least two; a short
+    clip whose only cycle of this foot a cycle of the other foot overlaps, such as a
+    gait-lab walkway trial with one stride per foot, keeps it) and
     stretches that are not walking or running: slower than
     ``MIN_SPEED_M_S`` or pelvis lower than ``MIN_UPRIGHT`` leg lengths above the feet;
     a cyclic clip must also travel ``MIN_PROGRESS`` of its path along the heading with
@@ -243,11 +243,12 @@ def detect_cycles(
     cycles = _walking_cycles(motion, p, h, z, z_other, min_period_s, max_period_s)
     other = _walking_cycles(motion, p, h, z_other, z, min_period_s, max_period_s)
     # keep walking bouts of at least two consecutive cycles (a single step, as in a
-    # punch or a kick, is no gait); a gait-lab walkway trial has one stride per foot:
-    # the clip's only cycle is kept when the other foot's only cycle overlaps it
-    if len(cycles) == 1 and len(other) == 1:
-        (a, b), (c, d) = cycles[0], other[0]
-        return cycles if c < b and a < d else []
+    # punch or a kick, is no gait); a short clip (a gait-lab walkway trial, a 2.5 s
+    # walk) may hold only one stride of this foot: the clip's only cycle is kept when
+    # a cycle of the other foot overlaps it
+    if len(cycles) == 1 and other:
+        (a, b) = cycles[0]
+        return cycles if any(c < b and a < d for c, d in other) else []
     starts = {a for a, _ in cycles}
     stops = {b for _, b in cycles}
     return [(a, b) for a, b in cycles if a in stops or b in starts]

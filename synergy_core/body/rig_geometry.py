@@ -16,7 +16,8 @@ Rules (all from the tree and bone lengths, plus joint positions for directions):
    for the upper arm): shoulder, elbow and wrist are their joints.
 4. The neck is the longest non-arm child of the arms' branch joint; along its chain
    (trailing bones under 5 cm dropped) the head is the tip when the chain has two
-   joints, else the joint before the tip (the tip marks the top of the head).
+   joints, else the joint before the tip (the tip marks the top of the head); a chain
+   of one joint (a head body hung at the neck) is the head, and no neck is named.
 5. Up is opposite to the legs (hip to ankle, averaged over frames); forward is where
    the toes point from the ankles (without toes: where the knees flex to); left is
    ``up x forward``; the leg and the arm on that side are the left ones.
@@ -219,6 +220,7 @@ def geometry_roles(skeleton: Skeleton, positions: np.ndarray | None = None) -> d
         c = tree.chain(neck)
         while len(c) > 1 and tree.length[c[-1]] < SHORT_TIP_M:
             c.pop()
-        roles["neck"] = neck
         roles["head"] = c[-1] if len(c) <= 2 else c[-2]
+        if roles["head"] != neck:  # a chain of one joint is the head alone
+            roles["neck"] = neck
     return {"roles": roles, "up": up, "forward": _unit(forward)}

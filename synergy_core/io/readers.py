@@ -11,6 +11,7 @@ MOTION_SUFFIXES = {
     ".txt": "deepmimic",
     ".json": "deepmimic",
     ".amc": "asf/amc",
+    ".npz": "body-npz",
 }
 MARKER_SUFFIXES = {".c3d": "c3d"}
 
@@ -21,7 +22,7 @@ def read_motion(path: str | Path, format: str | None = None, name: str | None = 
     Parameters
     ----------
     path : path-like
-    format : {"bvh", "deepmimic", "asf/amc"}, optional
+    format : {"bvh", "deepmimic", "asf/amc", "body-npz"}, optional
         Guessed from the suffix when omitted. An AMC motion takes its skeleton from the
         ASF file beside it (:func:`synergy_core.io.asfamc.find_asf`).
     name : str, optional
@@ -42,6 +43,10 @@ def read_motion(path: str | Path, format: str | None = None, name: str | None = 
         from synergy_core.io.asfamc import find_asf, read_asf_amc
 
         return read_asf_amc(find_asf(path), path, name=name)
+    if fmt == "body-npz":
+        from synergy_core.io.bodies_npz import read_body_npz
+
+        return read_body_npz(path, name=name)
     raise DataFormatError(
         f"{path}: unknown motion format (suffix {path.suffix!r}); "
         f"supported: {', '.join(sorted(MOTION_SUFFIXES | MARKER_SUFFIXES))}"
@@ -55,7 +60,7 @@ def _renamed(motion, name: str):
 
 
 def read_any(path: Path):
-    """One motion (BVH, DeepMimic) or marker (C3D) file."""
+    """One motion (BVH, DeepMimic, ASF/AMC, body-frame NPZ) or marker (C3D) file."""
     if path.suffix.lower() == ".c3d":
         from synergy_core.io.c3d import read_c3d
 
