@@ -24,11 +24,12 @@ reader, which reads every file here): bvhio builds Python objects per joint and
 keyframe and converts every channel through ``glm``. On ``test.bvh`` of the
 ``walk-take`` dataset (7184 frames, 22 joints), measured side by side in one
 process with ``synergy bench bvh`` (median of 7 runs, a shared 2-core machine),
-``bvhio.readAsBvh`` took 0.70 s and :func:`read_bvh` 0.15 s (4.7x; 2.3x in a run
-under heavier load); ``bvhio.readAsHierarchy``, which also builds the transform
-tree, took 16 s. And bvhio's object graph would still have to be converted to
-arrays. Here the header is parsed token by token (about a hundred lines) and the
-``MOTION`` block in one go by a compiled exact parser over the file's bytes
+``bvhio.readAsBvh`` took 0.70 s and the first version of :func:`read_bvh` 0.15 s
+(4.7x; 2.3x in a run under heavier load; it now takes 0.016 s, 4.7-5.6x a plain
+line-by-line Python parse, see the README's benchmarks); ``bvhio.readAsHierarchy``,
+which also builds the transform tree, took 16 s. And bvhio's object graph would
+still have to be converted to arrays. Here the header is parsed token by token (about
+a hundred lines) and the ``MOTION`` block in one go by a compiled exact parser over the file's bytes
 (:mod:`synergy_core.io.bvh_frames`); what it cannot read exactly goes to numpy's C
 text reader (``np.loadtxt``), with values per line counted by vectorised byte
 arithmetic, so that a short or long frame line is reported with its line and frame
