@@ -18,6 +18,7 @@ from stimuli.limits import RENDER_RANGES, check_clip_memory
 from stimuli.options import add_options as add_biomotion_options
 from stimuli.pointlight import CONDITIONS
 from synergy_core.cli.data_map import add_joint_map_option, joint_map_of
+from synergy_core.cli.progress import Progress, counted
 from synergy_core.config import option
 from synergy_core.errors import SynergyError
 
@@ -155,7 +156,8 @@ def _render(args) -> int:
     w, h = args.size
     figures, look, rig, extra = configure_biomotion(args, figures, look, rig)
     frames = render_frames(figures, rig, w, h, look, seed=args.seed, **extra)
-    info = write_video(frames, out, figures.fps)
+    shown = counted(frames, figures.n_frames, Progress("frames rendered"))
+    info = write_video(shown, out, figures.fps)
     print(
         f"wrote {info.path} ({info.frames} frames, {info.width}x{info.height}, "
         f"{info.fps:g} fps, {info.duration_s:.2f} s, sha256 {info.sha256[:12]})"

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from synergy_core.cli.progress import Progress
 from synergy_core.config import option
 from synergy_core.dynamics.contraction import VDP_DEFAULTS, ContractionReport, analyse
 from synergy_core.dynamics.coupling import TOPOLOGIES, CouplingError
@@ -66,7 +67,10 @@ def _run(args: argparse.Namespace) -> int:
     params = None
     if args.oscillator == "vdp":
         params = {"zeta": args.zeta, "a": args.a, "omega0": args.omega0}
-    report = analyse(topology, args.n, args.k, args.alpha, args.oscillator, params)
+    n = len(topology) if args.topology is None else args.n
+    solves = Progress(f"eigenvalue problems of {n} x {n} (an estimated total)")
+    report = analyse(topology, args.n, args.k, args.alpha, args.oscillator, params,
+                     progress=solves)  # fmt: skip
     if args.json:
         print(json.dumps(report.as_dict(), allow_nan=False))
     else:

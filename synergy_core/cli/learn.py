@@ -12,6 +12,7 @@ the anechoic model's Q on the same matrix).
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import sys
 from pathlib import Path
@@ -19,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from synergy_core.cli.data_map import add_joint_map_option, joint_map_of
+from synergy_core.cli.progress import Progress
 from synergy_core.config import option
 from synergy_core.errors import SynergyError
 
@@ -108,7 +110,7 @@ def _one_shot_report(model, one_shot_styles, top: int = 5) -> list[str]:
 def run(args: argparse.Namespace) -> int:
     from synergy_core.demixing.anechoic import AnechoicDemixing
     from synergy_core.demixing.baselines import PCADemixing
-    from synergy_core.demixing.evaluation import compare, fit_matrix
+    from synergy_core.demixing.evaluation import METHODS, compare, fit_matrix
     from synergy_core.demixing.learning import learning_data
     from synergy_core.demixing.model import SynergyModel
 
@@ -118,11 +120,17 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     print(f"{args.dataset}: {len(data.gait.styles)} styles x {len(data.gait.dof_labels)} DOFs, "
           f"T={data.gait.T}; heldout cycles: {data.provenance['heldout_cycles']}", flush=True)
+    n_cells, done = len(METHODS) * len(n_range), itertools.count(1)
+    fits = Progress(f"fits (method x sources, each with its splits and {args.restarts} restarts)")
+
+    def report(line: str) -> None:
+        print("  " + line, file=sys.stderr, flush=True)
+        fits(next(done), n_cells)
+
     table = compare(
         data.gait, n_range, heldout_cycles=data.heldout_cycles,
         heldout_style=not args.no_heldout_style, random_state=args.seed,
-        n_restarts=args.restarts, processes=args.processes,
-        progress=lambda line: print("  " + line, file=sys.stderr, flush=True),
+        n_restarts=args.restarts, processes=args.processes, progress=report,
     )
     _write_csv(table, out / "comparison.csv")
     _plot(table, out / "comparison.png", f"{args.dataset}: anechoic vs PCA vs ICA")

@@ -19,7 +19,8 @@ import numpy as np
 
 from synergy_core.atomic import atomic_path
 from synergy_core.cli.data_map import add_joint_map_option, joint_map_of
-from synergy_core.config import option
+from synergy_core.cli.progress import Progress
+from synergy_core.config import fits_in_memory, option
 from synergy_core.demixing.model_store import load_model, model_files
 from synergy_core.errors import SynergyError
 
@@ -69,6 +70,25 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_run)
 
 
+#: Bytes of one small NumPy array and its list slot in a recording (object overhead).
+_ARRAY_BYTES = 120
+
+
+def check_memory(model, seconds: float, fps: float) -> None:
+    """Refuse up front a synthesis whose recordings would not fit in memory.
+
+    The run at dt and the one at dt / 2 (:func:`~synergy_core.synthesis.sequences.continuity`)
+    keep every step: time, D angles, root, heading, 3 numbers per source (scaled state
+    and phase), six small arrays; the exported motion adds a rotation matrix and a
+    position per joint and frame.
+    """
+    steps = seconds * fps
+    per_step = 8 * (5 + len(model.dof_labels) + 3 * len(model.sources)) + 6 * _ARRAY_BYTES
+    per_frame = 8 * 12 * model.skeleton.n_joints
+    fits_in_memory(3 * steps * per_step + steps * per_frame,
+                   f"--seconds {seconds:g} at --fps {fps:g} ({steps:.3g} steps)")  # fmt: skip
+
+
 def _styles(args) -> dict[str, str]:
     out = {}
     for role in ("straight", "turn", "run", "one-shot"):
@@ -92,6 +112,7 @@ def _run(args) -> int:
     if not args.fps > 0 or not args.seconds > 0:
         raise SynergyError("--fps and --seconds must be positive")
     model = load_model(args.model, args.method)
+    check_memory(model, args.seconds, args.fps)
     styles = _styles(args)
     for name in styles.values():
         if name not in model.styles:
@@ -103,7 +124,8 @@ def _run(args) -> int:
     joints = args.one_shot_joints.split(",") if args.one_shot_joints else None
     mapping = SynergyMapping().fit(model.sources, model.periodic)
     gen_args = {"k": args.coupling, "one_shot_joints": joints}
-    cont, rec = continuity(model, seq, 1.0 / args.fps, mapping, **gen_args)
+    steps = Progress("synthesis steps (at dt and at dt / 2)")
+    cont, rec = continuity(model, seq, 1.0 / args.fps, mapping, steps, **gen_args)
     out = Path(args.out)
     csv = Path(args.csv) if args.csv else out.with_suffix(".csv")
     motion = export(rec, out, csv)

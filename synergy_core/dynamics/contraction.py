@@ -278,6 +278,24 @@ class ContractionReport:
             )
 
 
+#: Eigenvalue problems an analysis usually solves (lambda2, mu, the bound's bracket and
+#: Brent iterations: 9 to 34 measured on the named graphs); the progress estimate's total.
+USUAL_SOLVES = 24
+
+
+def _counter(progress: Callable[[int, int], None] | None) -> Callable[[], None]:
+    """Count eigenvalue problems solved, calling ``progress(done, estimated total)``."""
+    done = 0
+
+    def solved() -> None:
+        nonlocal done
+        done += 1
+        if progress is not None:
+            progress(done, max(USUAL_SOLVES, done + 1))
+
+    return solved
+
+
 def _mu(k: float, lap_s: np.ndarray, alpha: float, b: np.ndarray, v: np.ndarray | None) -> float:
     m = k * lap_s + alpha * np.diag(b)
     if v is not None:
@@ -306,6 +324,7 @@ def analyse_graph(
     oscillator: str = "hopf",
     params: dict | None = None,
     topology: str = "custom",
+    progress: Callable[[int, int], None] | None = None,
 ) -> ContractionReport:
     """Contraction analysis of a :class:`~synergy_core.dynamics.coupling.CouplingGraph`.
 
@@ -318,6 +337,9 @@ def analyse_graph(
         See :func:`oscillator_sup_lambda_max`.
     topology : str
         Name used in the report.
+    progress : callable, optional
+        ``progress(done, total)`` after each dense eigenvalue problem (O(N^3) each);
+        ``total`` is an estimate (:data:`USUAL_SOLVES`, or one more than done).
 
     Returns
     -------
@@ -332,22 +354,29 @@ def analyse_graph(
     uniform = bool(np.all(b == b[0]))
     proj = v if uniform else None
 
-    def mu_of_k(k: float) -> float:
-        return _mu(k, lap_s, graph.alpha, b, proj)
+    solved = _counter(progress)
 
+    def mu_of_k(k: float) -> float:
+        value = _mu(k, lap_s, graph.alpha, b, proj)
+        solved()
+        return value
+
+    lam2 = lambda2(graph.laplacian_)
+    solved()
     mu = mu_of_k(graph.k)
     bound = _threshold(mu_of_k, sup)
     holds = bool(mu > sup - _TOL * max(1.0, abs(sup)))
     leader_lock = None
     if graph.alpha > 0:
         leader_lock = bool(_mu(graph.k, lap_s, graph.alpha, b, None) > sup - _TOL * max(1.0, sup))
+        solved()
     return ContractionReport(
         topology=topology,
         n=graph.n,
         k=graph.k,
         alpha=graph.alpha,
         oscillator=oscillator,
-        lambda2=lambda2(graph.laplacian_),
+        lambda2=lam2,
         coupling_eigenvalue=mu,
         sup_lambda_max=sup,
         bound=bound,
@@ -366,6 +395,7 @@ def analyse(
     oscillator: str = "hopf",
     params: dict | None = None,
     leader_mask: np.ndarray | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> ContractionReport:
     """Contraction analysis of N avatars on a named graph or a user adjacency matrix.
 
@@ -384,6 +414,8 @@ def analyse(
         Oscillator parameters (Van der Pol).
     leader_mask : ndarray of bool, shape (N,), optional
         Avatars fed by the leader (default: all).
+    progress : callable, optional
+        See :func:`analyse_graph`.
 
     Returns
     -------
@@ -403,4 +435,4 @@ def analyse(
     else:
         a, name = np.asarray(topology, dtype=float), "custom"
     graph = CouplingGraph(a, k, alpha=alpha, leader_mask=leader_mask)
-    return analyse_graph(graph, oscillator, params, topology=name)
+    return analyse_graph(graph, oscillator, params, topology=name, progress=progress)

@@ -13,6 +13,7 @@ the largest changes (2 for a continuous sequence, about 1 for one with jumps).
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -106,19 +107,35 @@ def walk_sequence(model, seconds: float, style: str | None = None) -> Sequence:
     return Sequence(StyleSchedule((0.0,), (style,)), (), float(seconds))
 
 
+#: Steps between two calls of a synthesis's progress callback.
+PROGRESS_EVERY = 256
+
+
+def n_sequence_steps(sequence: Sequence, dt: float) -> int:
+    """Generator steps of ``sequence`` at step ``dt`` (s)."""
+    return int(round(sequence.seconds / dt))
+
+
 def run_sequence(
     model,
     sequence: Sequence,
     dt: float = 1 / 120,
     mapping: SynergyMapping | None = None,
+    progress: Callable[[int, int], None] | None = None,
     **generator_args,
 ) -> Recording:
-    """Synthesise one avatar through a sequence; returns the recording of every step."""
+    """Synthesise one avatar through a sequence; returns the recording of every step.
+
+    ``progress(step, n_steps)``, if given, is called every :data:`PROGRESS_EVERY` steps.
+    """
     a, _, _ = sequence.schedule.at(0.0)
     gen = OnlineGenerator(model, 1, a, dt, mapping=mapping, **generator_args)
     rec = Recording(gen)
     pending = sorted(sequence.triggers)
-    for n in range(int(round(sequence.seconds / dt))):
+    n_steps = n_sequence_steps(sequence, dt)
+    for n in range(n_steps):
+        if progress is not None and n % PROGRESS_EVERY == 0:
+            progress(n, n_steps)
         t = n * dt
         a, b, eta = sequence.schedule.at(t)
         gen.set_morph(a, b, eta)
@@ -162,16 +179,24 @@ def continuity(
     sequence: Sequence,
     dt: float = 1 / 120,
     mapping: SynergyMapping | None = None,
+    progress: Callable[[int, int], None] | None = None,
     **generator_args,
 ) -> tuple[Continuity, Recording]:
     """Run the sequence at dt and dt / 2 and compare the largest per-frame changes.
 
+    ``progress(step, n_steps)`` counts the steps of both runs together.
     Returns the continuity and the recording at ``dt``.
     """
     if mapping is None:
         mapping = SynergyMapping().fit(model.sources, model.periodic)
-    rec = run_sequence(model, sequence, dt, mapping, **generator_args)
-    half = run_sequence(model, sequence, dt / 2, mapping, **generator_args)
+    first = n_sequence_steps(sequence, dt)
+    total = first + n_sequence_steps(sequence, dt / 2)
+
+    def at(offset: int):
+        return None if progress is None else (lambda n, _: progress(offset + n, total))
+
+    rec = run_sequence(model, sequence, dt, mapping, at(0), **generator_args)
+    half = run_sequence(model, sequence, dt / 2, mapping, at(first), **generator_args)
     a1, r1 = max_steps(rec)
     a2, r2 = max_steps(half)
     return Continuity(a1, a2, r1, r2), rec
