@@ -199,7 +199,8 @@ def load_figures(spec: str | Path, joint_map: dict | None = None) -> Figures:
     ----------
     spec : str or path
         ``run.npz`` (crowd run), ``*.bvh`` / DeepMimic ``*.txt`` (one motion),
-        ``*.bml`` (a Fourier walker of ``--fourier-out``), or ``dataset:clip`` (e.g.
+        ``*.bml`` (a Fourier walker of ``--fourier-out``), a body-frame motion ``*.npz``
+        (:mod:`synergy_core.io.bodies_npz`), or ``dataset:clip`` (e.g.
         ``deepmimic:humanoid3d_walk``).
         A motion file may also be ``*.amc`` (beside its ``*.asf``) or a Plug-in Gait
         ``*.c3d``.
@@ -210,7 +211,10 @@ def load_figures(spec: str | Path, joint_map: dict | None = None) -> Figures:
     text = str(spec)
     path = Path(text)
     if path.suffix.lower() == ".npz":
-        return Figures.from_run(path)
+        from synergy_core.io.bodies_npz import is_body_npz
+
+        if not is_body_npz(path):  # a crowd run; a body-frame motion file is read below
+            return Figures.from_run(path)
     if path.suffix.lower() == ".bml":  # a Fourier walker (stimuli.fourier), one period
         from stimuli.fourier import figures_of, read_fourier
 

@@ -77,3 +77,18 @@ def test_broken_files_are_refused_naming_the_problem(tmp_path, change, message):
         read_body_npz(path)
     assert message in str(err.value) and str(path) in str(err.value)
     assert "\n" not in str(err.value)
+
+
+def test_folder_keeps_body_npz_and_leaves_other_npz_out(files, tmp_path, capsys):
+    import shutil
+
+    from stimuli.figures import load_figures
+    from synergy_core.cli import main
+
+    shutil.copy(files["humanoid_walk.npz"], tmp_path / "walk.npz")
+    np.savez(tmp_path / "model.npz", weights=np.ones(3))  # not a motion: left out
+    assert list(load_motions(tmp_path)) == ["walk"]
+    assert main(["data", "cycles", str(tmp_path), "--out", str(tmp_path / "c.csv")]) == 0
+    assert "walk" in (tmp_path / "c.csv").read_text()
+    capsys.readouterr()
+    assert load_figures(tmp_path / "walk.npz").positions.shape == (154, 1, 15, 3)

@@ -44,6 +44,16 @@ RIGID_M = 0.005  # a child's origin moves less than this in its parent's frame, 
 TIE_M = 1e-5  # parents this close in spread are equally rigid: the nearest wins
 
 
+def is_body_npz(path: str | Path) -> bool:
+    """Whether ``path`` is an ``.npz`` file with the keys of a body-frame motion (a folder
+    of one's own files may also hold other ``.npz`` files: models, crowd runs)."""
+    try:
+        with np.load(path, allow_pickle=False) as doc:
+            return set(KEYS) <= set(doc.files)
+    except (OSError, ValueError, zipfile.BadZipFile):
+        return False
+
+
 def _arrays(path: Path) -> dict[str, np.ndarray]:
     try:
         with np.load(path, allow_pickle=False) as doc:

@@ -269,8 +269,11 @@ def load_source(source: str | Path) -> dict:
         return load_dataset(str(source))
     path = Path(source)
     if path.is_dir():
-        files = sorted(
+        from synergy_core.io.bodies_npz import is_body_npz
+
+        files = sorted(  # .npz files that are no body-frame motions (models, runs) are left out
             p for p in path.rglob("*") if p.suffix.lower() in MOTION_SUFFIXES | MARKER_SUFFIXES
+            and (p.suffix.lower() != ".npz" or is_body_npz(p))
         )
         if not files:
             raise DataFormatError(
