@@ -127,21 +127,29 @@ def test_negative_coupling_never_coordinates_and_deforms_the_walk():
 
 
 def test_crossing_groups_keep_their_distance_change_style_and_arrive():
+    """Synthesised walkers of the default data: A walks and breaks into a run near B,
+    B runs and falls into a walk near A (gait transitions, not lingering blends)."""
     s = sc.load("crossing-style-change")
     crowd, record, result = sc.run(s, duration_s=45.0)
+    assert isinstance(crowd, sc.GeneratorCrowd)
     assert result["goals_reached"] == 1.0
     assert result["min_distance_m"] >= s.expect["min_distance_m"]
-    crouched = crowd.body.style_index("slow-crouched")
-    straight = crowd.body.style_index("straight")
-    # group A walks straight at the start; near B it is mostly slow-crouched
-    assert crowd.base_weights[0, straight] == 1.0
-    assert crowd.base_weights[6, crouched] == 1.0
+    styles = crowd.generator.model.styles
+    run, straight = styles.index("run"), styles.index("straight")
+    assert crowd.base_weights[0, straight] == 1.0 and crowd.base_weights[6, run] == 1.0
     gap = np.abs(record.roots[:, :6, 0].mean(axis=1) - record.roots[:, 6:, 0].mean(axis=1))
     meet = int(np.argmin(gap))
     assert record.times[meet] > 5.0
     near, far = record.weights[meet], record.weights[0]
-    assert near[:6, crouched].mean() > 0.5 and near[6:, straight].mean() > 0.5
-    assert far[:6, crouched].max() < 0.05 and far[6:, straight].max() < 0.05
+    assert near[:6, run].mean() > 0.9 and near[6:, straight].mean() > 0.9
+    assert far[:6, run].max() == 0.0 and far[6:, straight].max() == 0.0
+    # the runners run: B covers ground much faster than A before they meet
+    first = record.times < 0.6 * record.times[meet]
+    walked = np.linalg.norm(record.roots[first][-1] - record.roots[0], axis=-1)
+    assert walked[6:].mean() > 2.0 * walked[:6].mean()
+    # long after they met, everyone is back in its own style
+    assert record.weights[-1][:6, straight].min() == 1.0
+    assert record.weights[-1][6:, run].min() == 1.0
 
 
 @pytest.mark.parametrize(("m", "converges"), [(6.0, True), (-6.0, False)])

@@ -121,9 +121,9 @@ def build(scenario: Scenario) -> Crowd:
     if kind == "generator":
         model = synergy_model(spec)
         for g in scenario.groups:
-            if g.period_s is not None or g.speed_m_s is not None or g.near_style is not None:
+            if g.period_s is not None or g.speed_m_s is not None:
                 raise ConfigError(
-                    f"{scenario.source}: group '{g.name}': speed_m_s, period_s and near_style "
+                    f"{scenario.source}: group '{g.name}': speed_m_s and period_s "
                     "are not available with a generator body"
                 )
     body = body_library(spec) if kind == "replay" else None

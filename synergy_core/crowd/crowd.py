@@ -29,7 +29,6 @@ Everything is stepped as arrays over all avatars; there is no loop per avatar.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from synergy_core.body.skeleton import Skeleton
 from synergy_core.crowd.bodies import CycleLibrary
@@ -292,11 +291,7 @@ class Crowd:
         """Base style, distance morphs (5.6) and the turning morph (5.12) as weights (N, S)."""
         w = self.base_weights.copy()
         for m in self.morphs:
-            others = np.flatnonzero(self.groups != self.groups[m.avatars[0]])
-            if not len(others):
-                continue
-            d, _ = cKDTree(self.positions[others]).query(self.positions[m.avatars])
-            eta = 1.0 / (1.0 + np.exp(-m.gamma * (m.distance_m - d)))
+            eta = m.eta(self.positions, self.groups)
             target = np.zeros(w.shape[1])
             target[m.target] = 1.0
             w[m.avatars] = (1 - eta)[:, None] * w[m.avatars] + eta[:, None] * target

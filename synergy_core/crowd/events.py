@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from synergy_core.crowd.following import DistanceFrequencyCoupling
 from synergy_core.dynamics.coupling import CouplingGraph, PeriodicDrive
@@ -57,6 +58,22 @@ class StyleMorph:
     target: int
     distance_m: float
     gamma: float
+
+    def eta(self, positions: np.ndarray, groups: np.ndarray) -> np.ndarray:
+        """Weight of ``target`` for each of ``avatars`` (5.6), shape (len(avatars),).
+
+        Parameters
+        ----------
+        positions : ndarray, shape (N, 2)
+            Every avatar's floor position, metres.
+        groups : ndarray of int, shape (N,)
+            Group labels; with no other group the weight is 0.
+        """
+        others = np.flatnonzero(groups != groups[self.avatars[0]])
+        if not len(others):
+            return np.zeros(len(self.avatars))
+        d, _ = cKDTree(positions[others]).query(positions[self.avatars])
+        return 1.0 / (1.0 + np.exp(-self.gamma * (self.distance_m - d)))
 
 
 @dataclass(frozen=True)

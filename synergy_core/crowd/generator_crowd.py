@@ -66,6 +66,10 @@ class GeneratorCrowd(Crowd):
         kwargs.update(oscillator="hopf", body=None, turning=False)
         super().__init__(**kwargs)
         self.generator = generator
+        #: Whether each avatar is changing to (or in) its group's near style, and the
+        #: blend weight of that style (:meth:`_style_weights`).
+        self.near_style_on = np.zeros(self.n, bool)
+        self.near_style_weight = np.zeros(self.n)
         self.turning_styles = (straight, turn_left, turn_right)
         generator.osc[:, 0] = generator.first_oscillator_state(self.state)
         self.positions = generator.planter.translation[:, [0, 2]].copy()
@@ -77,6 +81,96 @@ class GeneratorCrowd(Crowd):
         args += (straight,)
         self.turn_curves = (turning_curve(*args, turn_left), turning_curve(*args, turn_right))
 
+    #: Weight away from the straight walk over which the turning morph fades out: an
+    #: avatar further into a style change (a group's ``near_style``) walks the two-style
+    #: blend of that change and turns by pivoting only (the model has turning walks of
+    #: the straight walk alone). The blend then jumps by at most this weight.
+    STYLE_CHANGE_FADE = 0.02
+
+    #: Duration of a style change (a gait transition), seconds: the generator's blend of
+    #: two gaits such as walking and running is no gait (the straight/run blends at
+    #: weights 0.2 to 0.9 of the quick model cover 0.05 to 1.5 m/s and turn by 5 to 28
+    #: deg/s), so a synthesised walker changes style as a transition, not by lingering
+    #: at the distance weight of 5.6.
+    STYLE_CHANGE_S = 1.0
+    #: Distance weights (5.6) at which a style change starts (above) and reverses
+    #: (below): hysteresis, so that a neighbour at the morph distance does not hold the
+    #: walker between two gaits.
+    STYLE_CHANGE_ON, STYLE_CHANGE_OFF = 0.5, 0.1
+
+    def _style_weights(self) -> np.ndarray:
+        """Base styles and the style changes near other groups as gait transitions.
+
+        A group's distance morph (:class:`~synergy_core.crowd.events.StyleMorph`, 5.6)
+        switches an avatar to its near style when its weight rises above
+        :attr:`STYLE_CHANGE_ON` and back when it falls below :attr:`STYLE_CHANGE_OFF`;
+        the blend weight follows the switch at the rate ``1 / STYLE_CHANGE_S``. Turning
+        is not a style weight here (:meth:`_set_morphs`).
+        """
+        w = self.base_weights.copy()
+        step = self.dt / self.STYLE_CHANGE_S
+        for m in self.morphs:
+            eta = m.eta(self.positions, self.groups)
+            near = self.near_style_on[m.avatars]
+            near = np.where(near, eta > self.STYLE_CHANGE_OFF, eta > self.STYLE_CHANGE_ON)
+            self.near_style_on[m.avatars] = near
+            blend = self.near_style_weight[m.avatars]
+            blend = np.clip(blend + np.clip(near - blend, -step, step), 0.0, 1.0)
+            self.near_style_weight[m.avatars] = blend
+            target = np.zeros(w.shape[1])
+            target[m.target] = 1.0
+            w[m.avatars] = (1 - blend)[:, None] * w[m.avatars] + blend[:, None] * target
+        return w
+
+    def _style_pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The generator's style pair of each avatar and its share of the turning morph.
+
+        Returns
+        -------
+        a, b : ndarray of int, shape (N,)
+            The avatar's base style and the other style of its current mix (the crowd's
+            weights after the distance morphs, 5.6; at most two styles are mixed).
+        eta : ndarray, shape (N,)
+            Weight of ``b``.
+        share : ndarray, shape (N,)
+            1 on the pure straight walk, falling linearly to 0 at a weight of
+            :attr:`STYLE_CHANGE_FADE` on other styles; scales the turning morph.
+        """
+        w = self.weights
+        rows = np.arange(self.n)
+        a = np.argmax(self.base_weights, axis=1)
+        rest = np.where(np.arange(w.shape[1]) == a[:, None], -np.inf, w)
+        b = np.argmax(rest, axis=1)
+        eta = np.clip(w[rows, b], 0.0, 1.0)
+        straight = w[:, self.generator.model.style_index(self.turning_styles[0])]
+        fade = self.STYLE_CHANGE_FADE
+        share = np.clip((straight - (1.0 - fade)) / fade, 0.0, 1.0)
+        return a, b, eta, share
+
+    def _set_morphs(self, eta_turn: np.ndarray, left: np.ndarray) -> np.ndarray:
+        """Give every avatar its generator morph; returns the turning morph weight used.
+
+        Avatars on the straight walk morph towards the turning walk of their side with
+        ``eta_turn`` times their share (:meth:`_style_pairs`); the others blend their
+        style change.
+        """
+        gen, styles = self.generator, self.generator.model.styles
+        a, b, eta, share = self._style_pairs()
+        eta_turn = eta_turn * share
+        straight, turn_left, turn_right = self.turning_styles
+        turning = share > 0
+        for side, target in ((left, turn_left), (~left, turn_right)):
+            chosen = turning & side
+            if chosen.any():
+                gen.set_morph(straight, target, eta_turn[chosen], avatars=chosen)
+        changing = ~turning
+        if changing.any():
+            pairs = np.unique(np.stack([a[changing], b[changing]], axis=1), axis=0)
+            for sa, sb in pairs:  # a few style pairs, not a loop over avatars
+                chosen = changing & (a == sa) & (b == sb)
+                gen.set_morph(styles[sa], styles[sb], eta[chosen], avatars=chosen)
+        return eta_turn
+
     def step(self) -> None:
         """Advance every avatar by ``dt``: pacemakers, then the generators."""
         gen = self.generator
@@ -86,6 +180,7 @@ class GeneratorCrowd(Crowd):
         left = rate > 0
         (rate_l, speed_l), (rate_r, speed_r) = self.turn_curves
         eta = np.clip(np.abs(rate) / np.where(left, rate_l[-1], -rate_r[-1]), 0.0, 1.0)
+        eta = self._set_morphs(eta, left)
         walked = np.where(
             left, np.interp(eta, MORPH_ETAS, rate_l), np.interp(eta, MORPH_ETAS, rate_r)
         )
@@ -94,14 +189,10 @@ class GeneratorCrowd(Crowd):
         )
         # the rest of the asked turn: the body pivots about its stance foot
         gen.planter.heading = gen.planter.heading + (rate - walked * gen.speed) * self.dt
-        straight, turn_left, turn_right = self.turning_styles
-        if left.any():
-            gen.set_morph(straight, turn_left, eta[left], avatars=left)
-        if (~left).any():
-            gen.set_morph(straight, turn_right, eta[~left], avatars=~left)
         style_omega = 2 * np.pi * (self.weights @ (1.0 / self.period_s))
         gen.set_speed(np.clip(self.omega / style_omega, self.MIN_SPEED_FACTOR, MAX_SPEED_FACTOR))
-        # strides: the straight walk's speed on curves too, times the navigation's speed
+        # strides: the straight walk's speed on curves too (a style change walks its own
+        # blend's speed), times the navigation's speed
         stride = self.navigator.speed_scale(self.positions, pairs) * speed_l[0] / speed
         f = self.following
         if f is not None and f.control == "stride":
