@@ -7,13 +7,18 @@ prints, for every rig in FILE (a motion file, a folder or a dataset name), each 
 name rules), ``geometry`` (the skeleton's geometry) or ``override`` (the joint-map
 file). ``--json`` prints one object ``{"source", "clips", "roles": {role: {"joint",
 "method"}}, "missing", "rigs": [...]}`` (top-level keys: the first rig).
-Also home of the ``--joint-map`` option every command shares.
+Also home of the ``--joint-map`` and ``--repair`` options every command that reads
+motion files shares.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import sys
+import warnings
+from collections.abc import Iterator
 from pathlib import Path
 
 
@@ -35,12 +40,49 @@ def joint_map_of(args: argparse.Namespace) -> dict[str, str] | None:
     return None if path is None else load_joint_map(path)
 
 
+def add_repair_option(parser: argparse.ArgumentParser) -> None:
+    """Add ``--repair``: interpolate physically impossible frames instead of refusing them."""
+    parser.add_argument(
+        "--repair",
+        action="store_true",
+        help="replace physically impossible frames of the motion files read (non-finite, "
+        "beyond 10 km, faster than 1000 m/s, angles beyond 1e4 degrees) by interpolation "
+        "and report them, instead of refusing the file",
+    )
+
+
+@contextlib.contextmanager
+def repairs_reported(args: argparse.Namespace) -> Iterator[None]:
+    """While a command runs: with ``--repair``, readers repair impossible frames
+    (:func:`synergy_core.io.plausible.repairing`) and each repair is reported on standard
+    error as ``synergy: repaired: FILE: N impossible frame(s) ...``. Without it, nothing
+    changes (a command run from another one with ``--repair`` keeps repairing)."""
+    if not getattr(args, "repair", False):
+        yield
+        return
+    from synergy_core.io.plausible import RepairedDataWarning, repairing
+
+    with repairing(), warnings.catch_warnings():
+        warnings.simplefilter("always", RepairedDataWarning)
+        shown = warnings.showwarning
+
+        def show(message, category, filename, lineno, file=None, line=None) -> None:
+            if issubclass(category, RepairedDataWarning):
+                print(f"synergy: repaired: {message}", file=sys.stderr, flush=True)
+            else:
+                shown(message, category, filename, lineno, file, line)
+
+        warnings.showwarning = show
+        yield
+
+
 def register_map(dsub) -> None:
     """Add ``synergy data map`` to the ``data`` subcommands."""
     m = dsub.add_parser("map", help="which joint plays which anatomical role (names/geometry)")
     m.add_argument("source", metavar="FILE", help="motion file, folder or dataset name")
     m.add_argument("--json", action="store_true", help="print one JSON object")
     add_joint_map_option(m)
+    add_repair_option(m)
     m.set_defaults(func=_map)
 
 

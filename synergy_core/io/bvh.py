@@ -50,7 +50,7 @@ import numpy as np
 from synergy_core.body.motion import Motion
 from synergy_core.body.skeleton import Skeleton
 from synergy_core.errors import DataFormatError
-from synergy_core.io.plausible import MAX_ANGLE_DEG, check_angles, check_positions
+from synergy_core.io.plausible import MAX_ANGLE_DEG, check_angles, check_positions, repair_asked
 
 CHANNEL_NAMES = tuple(f"{a}{kind}" for kind in ("position", "rotation") for a in "XYZ")
 _CANONICAL = {c.lower(): c for c in CHANNEL_NAMES}
@@ -124,7 +124,7 @@ def read_bvh(path: str | Path, units: str = "auto", repair: bool = False) -> Mot
     joints = _parse_hierarchy(path, header)
     frames, frame_time, data_line, body = _parse_motion_header(path, raw, match.end(), motion_line)
     n_channels = sum(len(j.channels) for j in joints)
-    values = _parse_frames(path, body, frames, n_channels, data_line)
+    values = _parse_frames(path, body, frames, n_channels, data_line, repair_asked(repair))
     return _build_motion(path, joints, values, frame_time, units, repair)
 
 
@@ -293,8 +293,11 @@ def _parse_motion_header(path: Path, raw: bytes, start: int, motion_line: int):
 
 
 def _parse_frames(path: Path, body: bytes | memoryview, frames: int, n_channels: int,
-                  first_line: int):  # fmt: skip
-    """The frame lines as an array (frames, n_channels), checked line by line."""
+                  first_line: int, repair: bool = False):  # fmt: skip
+    """The frame lines as an array (frames, n_channels), checked line by line.
+
+    Non-finite values are refused, or, with ``repair``, left to the angle and position
+    checks of :func:`_build_motion`, which repair them."""
     buf = np.frombuffer(body, dtype=np.uint8)
     if n_channels:
         from synergy_core.io.bvh_frames import parse_frames  # numba: loaded when reading
@@ -344,10 +347,11 @@ def _parse_frames(path: Path, body: bytes | memoryview, frames: int, n_channels:
     if not ok:
         _raise_first_bad_value(path, body, frame_lines, first_line)
     bad = ~np.isfinite(values)
-    if bad.any():
+    if bad.any() and not repair:
         f, c = np.argwhere(bad)[0]
         line = first_line + int(frame_lines[f])
-        raise DataFormatError(f"{path}, line {line} (frame {f}): value {c + 1} is not finite")
+        raise DataFormatError(f"{path}, line {line} (frame {f}): value {c + 1} is not finite "
+                              "(--repair interpolates it)")  # fmt: skip
     return values
 
 
@@ -435,11 +439,18 @@ def _build_motion(path: Path, joints: list[_Joint], values: np.ndarray, frame_ti
         cols = np.array(columns)
         bad = euler_rotations(values, cols, np.array(axes), np.array(starts), np.array(turned),
                               MAX_ANGLE_DEG, rotations)  # fmt: skip
-        if bad >= 0:  # an angle beyond the bound: the check (same bound) names it
-            check_angles(str(path), values[:, cols], 1.0 / frame_time, cols)
+        if bad >= 0:  # an angle beyond the bound: the check (same bound) names it, or repairs
+            values = values.copy()
+            values[:, cols] = check_angles(str(path), values[:, cols], 1.0 / frame_time, cols,
+                                           repair)  # fmt: skip
+            euler_rotations(values, cols, np.array(axes), np.array(starts), np.array(turned),
+                            MAX_ANGLE_DEG, rotations)  # fmt: skip
     root_positions = check_positions(str(path), root - offsets[0],
                                      1.0 / frame_time, "the root", repair=repair)  # fmt: skip
     local = translations
+    if local is not None and not np.isfinite(local).all():  # non-finite kept for repair
+        local = check_positions(str(path), local, 1.0 / frame_time, "a joint's position",
+                                repair=repair)  # fmt: skip
     skeleton = Skeleton(
         names=tuple(j.name for j in joints),
         parents=parents,

@@ -7,12 +7,17 @@ files, excepted). Such frames come from a corrupt or truncated file or a broken 
 left in, one of them blanks a whole rendered video (the camera frames it) or adds a
 spurious gait cycle. :func:`check_positions` refuses them naming the first frame, or,
 with ``repair=True``, replaces them by linear interpolation between the nearest good
-frames and reports which frames it replaced (:class:`RepairedDataWarning`).
+frames and reports which frames it replaced (:class:`RepairedDataWarning`). Inside
+:func:`repairing` (the commands' ``--repair``) every reader repairs as if given
+``repair=True``.
 """
 
 from __future__ import annotations
 
+import contextlib
 import warnings
+from collections.abc import Iterator
+from contextvars import ContextVar
 
 import numpy as np
 
@@ -30,26 +35,81 @@ class RepairedDataWarning(UserWarning):
     """Impossible frames were replaced by interpolation; the message lists them."""
 
 
-def check_angles(
-    source: str, degrees: np.ndarray, fps: float, columns: np.ndarray | None = None
-) -> None:
-    """Refuse non-finite or absurd rotation channels, shape (F, C), naming the frame.
+_REPAIR: ContextVar[bool] = ContextVar("synergy_repair", default=False)
 
-    ``columns`` (C,) gives each channel's column in the file's frame lines.
+
+@contextlib.contextmanager
+def repairing(enabled: bool = True) -> Iterator[None]:
+    """Within the block, readers repair impossible frames instead of refusing them.
+
+    The same as passing ``repair=True`` to each reader (:func:`check_positions`) the
+    block calls, however deep; the commands' ``--repair`` option.
+    """
+    token = _REPAIR.set(enabled)
+    try:
+        yield
+    finally:
+        _REPAIR.reset(token)
+
+
+def repair_asked(repair: bool = False) -> bool:
+    """Whether a reader given ``repair`` repairs: asked directly or inside :func:`repairing`."""
+    return repair or _REPAIR.get()
+
+
+def check_angles(
+    source: str,
+    degrees: np.ndarray,
+    fps: float,
+    columns: np.ndarray | None = None,
+    repair: bool = False,
+) -> np.ndarray:
+    """Refuse (or repair) non-finite or absurd rotation channels, shape (F, C), naming the frame.
+
+    ``columns`` (C,) gives each channel's column in the file's frame lines. With
+    ``repair`` (or inside :func:`repairing`) each bad value is replaced by linear
+    interpolation between the channel's nearest good frames, with a
+    :class:`RepairedDataWarning` listing the frames.
+
+    Returns
+    -------
+    ndarray, shape (F, C)
+        ``degrees``, repaired if asked.
 
     Raises
     ------
     DataFormatError
     """
     bad = ~(np.abs(degrees) <= MAX_ANGLE_DEG)  # NaN and inf compare False: one pass
-    if bad.any():
-        f, c = np.argwhere(bad)[0]
+    if not bad.any():
+        return degrees
+    repair = repair_asked(repair)
+    f, c = np.argwhere(bad)[0]
+    if not repair or bad.all(axis=0).any():  # a channel bad in every frame: nothing to keep
         column = c if columns is None else int(columns[c])
         raise DataFormatError(
             f"{source}: frame {f} (t = {f / fps:.3f} s): rotation channel in column {column} "
             f"is {float(degrees[f, c])!r} degrees; accepted: finite, |angle| <= "
-            f"{MAX_ANGLE_DEG:g}"
+            f"{MAX_ANGLE_DEG:g}. Fix the file, or read it with --repair (repair=True in "
+            "Python) to interpolate it"
         )
+    fixed = degrees.copy()
+    frames = np.arange(degrees.shape[0])
+    for col in np.flatnonzero(bad.any(axis=0)):
+        out = bad[:, col]
+        fixed[out, col] = np.interp(frames[out], frames[~out], degrees[~out, col])
+    _warn_repaired(source, np.flatnonzero(bad.any(axis=1)), "rotation")
+    return fixed
+
+
+def _warn_repaired(source: str, frames: np.ndarray, what: str = "") -> None:
+    shown = ", ".join(map(str, frames[:10])) + (" ..." if len(frames) > 10 else "")
+    kind = f" {what}" if what else ""
+    warnings.warn(
+        f"{source}: {len(frames)} impossible{kind} frame(s) replaced by interpolation: {shown}",
+        RepairedDataWarning,
+        stacklevel=4,
+    )
 
 
 def impossible_frames(positions: np.ndarray, fps: float, gaps: bool = False) -> np.ndarray:
@@ -111,7 +171,8 @@ def check_positions(
     gaps : bool
         NaN marks a gap (C3D), not an error.
     repair : bool
-        Replace impossible frames by linear interpolation and warn, instead of raising.
+        Replace impossible frames by linear interpolation and warn, instead of raising
+        (also inside :func:`repairing`).
 
     Returns
     -------
@@ -126,6 +187,7 @@ def check_positions(
     bad = impossible_frames(positions, fps, gaps)
     if not bad.any():
         return positions
+    repair = repair_asked(repair)
     frames = np.flatnonzero(bad)
     if not repair or bad.all():
         f = frames[0]
@@ -140,16 +202,11 @@ def check_positions(
             f"{source}: frame {f} (t = {f / fps:.3f} s): {what} at {np.round(value, 3).tolist()} "
             f"m is physically impossible (non-finite, beyond {MAX_EXTENT_M:g} m, or faster "
             f"than {MAX_SPEED_M_S:g} m/s); {len(frames)} such frame(s). Fix the file, or read "
-            "it with repair=True to interpolate them"
+            "it with --repair (repair=True in Python) to interpolate them"
         )
     good = np.flatnonzero(~bad)
     flat = positions.reshape(positions.shape[0], -1).copy()
     for col in range(flat.shape[1]):
         flat[frames, col] = np.interp(frames, good, flat[good, col])
-    shown = ", ".join(map(str, frames[:10])) + (" ..." if len(frames) > 10 else "")
-    warnings.warn(
-        f"{source}: {len(frames)} impossible frame(s) replaced by interpolation: {shown}",
-        RepairedDataWarning,
-        stacklevel=3,
-    )
+    _warn_repaired(source, frames)
     return flat.reshape(positions.shape)

@@ -17,7 +17,7 @@ def stage(ctx) -> None:
 
     out = Path(ctx.out) / "model"
     argv = ["learn", "--dataset", ctx.dataset, "--out", str(out)]
-    argv += ["--joint-map", str(ctx.joint_map)] if ctx.joint_map else []
+    argv += ctx.reading_options()
     argv += ["--sources", "3", "--no-heldout-style"] if ctx.quick else ["--sources", "1-8"]
     if main(argv) != 0:
         raise RuntimeError(f"synergy {' '.join(argv)} failed")

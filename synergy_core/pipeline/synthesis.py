@@ -58,7 +58,7 @@ def stage(ctx) -> None:
     seconds = "6" if ctx.quick else "20"
     argv = ["synthesize", str(model_dir), "--sequence", "morph", "--seconds", seconds]
     argv += ["--out", str(bvh), "--reconstruction", str(table), "--dataset", ctx.dataset]
-    argv += ["--joint-map", str(ctx.joint_map)] if ctx.joint_map else []
+    argv += ctx.reading_options()
     argv += _stand_ins(ctx, model_dir)
     if main(argv) != 0:
         raise RuntimeError(f"synergy {' '.join(argv)} failed")
