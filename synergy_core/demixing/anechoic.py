@@ -91,8 +91,11 @@ class AnechoicDemixing(DemixingBase):
     generating sources and delays of synthetic mixtures of one or two sources, but
     with three or more strongly overlapping sources and random signed weights they
     can stop well short of the generating model; compare ``restart_q_`` and use
-    more restarts. The model is invariant to s_j(t - c), tau_ij - c; periodic sources
-    are centred so that their weighted circular-mean delay is zero.
+    more restarts. The screening keeps the start that is best after ``screen_iter``
+    alternations, which need not be the one that would end best: with many restarts,
+    a longer screening (or ``screen_iter=max_iter``) is safer. The model is invariant to
+    s_j(t - c), tau_ij - c; periodic sources are centred so that their weighted
+    circular-mean delay is zero.
     """
 
     def __init__(

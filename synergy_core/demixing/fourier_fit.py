@@ -157,8 +157,9 @@ def alternate_periodic(
     Returns
     -------
     Alternation
-        Sources in the time domain; the alternation resumes from them unchanged (a
-        fit cut at ``max_iter`` and started again goes on as if it had not stopped).
+        Sources in the time domain. An alternation started again from its sources,
+        weights and delays goes on where it stopped (to rounding; its count of pair
+        sweeps starts again).
     """
     state = _State(Xc, sources, weights, delays, n_harmonics)
     err_prev = state.error()
