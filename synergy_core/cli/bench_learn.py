@@ -78,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
     from threadpoolctl import threadpool_limits
 
     from synergy_core.cli.learn import parse_range
+    from synergy_core.demixing.anechoic import AnechoicDemixing
     from synergy_core.demixing.learning import learning_data
 
     n_range = parse_range(args.sources)
@@ -112,7 +113,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"synergy bench learn: {args.dataset} matrix {X.shape[0]} x {X.shape[1]}, "
           f"{args.threads} thread(s), median CPU time of {args.repeats} fits")
     print(f"{'n':>3} {'anechoic s':>11} {'pca s':>9} {'ica s':>9} {'anechoic/pca':>13} "
-          f"{'ica/pca':>8}  anechoic Q, converged (restarts converged)")
+          f"{'ica/pca':>8}  anechoic Q, converged (starts converged; dropped ones ran "
+          f"{AnechoicDemixing().screen_iter})")
     for n in n_range:
         f = measured["fits"][n]
         print(f"{n:>3} {medians['anechoic'][n]:>11.3f} {medians['pca'][n]:>9.4f} "
