@@ -9,7 +9,8 @@ A design (see ``experiments/naturalness-rating.toml``)::
     [participant]  fields asked in the dialog, e.g. { age = "", handedness = ["right", "left"] }
     [display]      refresh_hz, width_cm, distance_cm, window, color, photodiode ...
     [stimuli]      manifest = "stim/manifest.csv"   (a ``synergy stimuli batch`` output)
-                   or batch = "naturalness" + render / factors overrides (generated on first use)
+                   or batch = "naturalness" + render / factors overrides (generated on first use;
+                   its models learned on dataset = a dataset name or a folder of one's own files)
     [factors]      design factor -> levels (manifest columns), crossed
     [instructions] text, break_text, end_text
     [practice]     trials
@@ -51,7 +52,8 @@ TABLES = {
     "participant": {"fields"},
     "display": {"refresh_hz", "refresh_tolerance", "width_cm", "distance_cm", "window",
                 "color", "photodiode", "photodiode_size_px", "stimulus_height_deg"},
-    "stimuli": {"manifest", "batch", "render", "factors", "styles", "design", "live"},
+    "stimuli": {"manifest", "batch", "dataset", "render", "factors", "styles", "design",
+                "live"},
     "factors": None,  # any manifest column
     "instructions": {"text", "break_text", "end_text"},
     "practice": {"trials"},

@@ -24,13 +24,14 @@ PARTICIPANT = "sim01"
 
 
 def _seed_models(ctx) -> None:
-    """Copy the learn stage's models into the stimulus cache when it has none."""
+    """Copy the learn stage's models into the stimulus cache of its dataset when it has
+    none (models learned on one's own folder never stand in for the default dataset's)."""
     from experiments.stimset import MODEL_FILES, models_folder
 
     learned = ctx.results.get("learn", {}).get("model_dir")
     if learned is None:
         return
-    cache = models_folder()
+    cache = models_folder(str(ctx.dataset))
     for name in {Path(f).stem for f in MODEL_FILES.values()}:
         for suffix in (".npz", ".json"):
             src, dst = Path(learned) / f"{name}{suffix}", cache / f"{name}{suffix}"

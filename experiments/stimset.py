@@ -3,10 +3,13 @@
 ``[stimuli] manifest = "PATH"`` names an existing manifest (relative to the design file).
 ``[stimuli] batch = "NAME"`` names a stimulus design (``stimuli/designs/NAME.toml`` or a
 path), with optional ``render`` / ``factors`` / ``styles`` / ``design`` tables that
-replace those of the batch design; the set is generated on first use into the cache
+replace those of the batch design (style clips that are files are relative to the
+experiment design); the set is generated on first use into the cache
 (``<cache>/experiments/stimuli/<name>-<hash>/``), the synergy models it needs too
-(``synergy learn --sources 3`` on the default dataset). Before a session, every file the
-design uses is checked against the manifest's SHA-256.
+(``synergy learn --sources 3`` on ``[stimuli] dataset``: a dataset name, default
+``deepmimic``, or a folder of one's own motion files relative to the design, whose
+models are kept apart by the files' SHA-256). Before a session, every file the design
+uses is checked against the manifest's SHA-256.
 """
 
 from __future__ import annotations
@@ -79,7 +82,26 @@ def batch_toml(design: ExperimentDesign) -> tuple[dict, Path]:
     for table in ("render", "factors", "styles", "design"):
         if table in design.stimuli:
             raw[table] = {**raw.get(table, {}), **design.stimuli[table]}
+    for style, clip in design.stimuli.get("styles", {}).items():
+        own = design.path.parent / str(clip)
+        if own.is_file():  # one's own clip file, relative to the experiment design
+            raw["styles"][style] = str(own.resolve())
     return raw, path
+
+
+def dataset_of(design: ExperimentDesign) -> str:
+    """``[stimuli] dataset``: a dataset name, or a folder (or file) of one's own motion
+    files as an absolute path (given relative to the design file)."""
+    from synergy_core.io.datasets import DEFAULT_DATASET, registry
+
+    name = str(design.stimuli.get("dataset", DEFAULT_DATASET))
+    if name in registry():
+        return name
+    own = design.path.parent / name
+    if not own.exists():
+        fail(design.path, "stimuli.dataset", f"{name!r} is neither a dataset "
+             f"({', '.join(sorted(registry()))}) nor a folder or file of motion files")
+    return str(own.resolve())
 
 
 def _cache() -> Path:
@@ -88,9 +110,21 @@ def _cache() -> Path:
     return cache_dir() / "experiments"
 
 
-def models_folder() -> Path:
-    """Where the synergy models of generated stimulus sets are kept."""
-    return _cache() / "models-deepmimic"
+def models_folder(dataset: str | None = None) -> Path:
+    """Where the synergy models learned on ``dataset`` (default ``deepmimic``) are kept:
+    ``models-NAME`` for a dataset, ``models-own-HASH`` for one's own files, ``HASH`` the
+    SHA-256 of their relative paths and contents (changed files, new models)."""
+    from synergy_core.io.datasets import DEFAULT_DATASET, registry, sha256
+
+    dataset = dataset or DEFAULT_DATASET
+    if dataset in registry():
+        return _cache() / f"models-{dataset}"
+    root = Path(dataset)
+    files = sorted(p for p in root.rglob("*") if p.is_file()) if root.is_dir() else [root]
+    h = hashlib.sha256()
+    for p in files:
+        h.update(f"{p.relative_to(root) if root.is_dir() else p.name}\0{sha256(p)}\n".encode())
+    return _cache() / f"models-own-{h.hexdigest()[:12]}"
 
 
 def _toml_text(raw: dict) -> str:
@@ -115,7 +149,7 @@ def _toml_text(raw: dict) -> str:
 def generated_folder(design: ExperimentDesign, models_dir: Path | None = None) -> tuple[Path, str]:
     """Cache folder of a batch design's set and the TOML text that defines it."""
     raw, _ = batch_toml(design)
-    models = Path(models_dir) if models_dir else models_folder()
+    models = Path(models_dir) if models_dir else models_folder(dataset_of(design))
     raw["models"] = {k: str(models / MODEL_FILES[k]) for k in raw.get("models", {})}
     text = _toml_text(raw)
     key = hashlib.sha256(text.encode()).hexdigest()[:12]
@@ -141,7 +175,7 @@ def resolve(design: ExperimentDesign, generate: bool = True,
     if not manifest.is_file():
         if not generate:
             return None
-        _generate(folder, text)
+        _generate(folder, text, dataset_of(design))
     return read_manifest(manifest)
 
 
@@ -153,13 +187,13 @@ def _synergy(argv: list[str]) -> None:
         raise StimulusError(f"synergy {' '.join(argv)} failed")
 
 
-def _generate(folder: Path, text: str) -> None:
+def _generate(folder: Path, text: str, dataset: str) -> None:
     raw = tomllib.loads(text)
     needed = {Path(p) for p in raw.get("models", {}).values()}
     if any(not p.is_file() for p in needed):
         out = next(iter(needed)).parent
         print(f"learning the synergy models of the stimulus set into {out} (once)", flush=True)
-        _synergy(["learn", "--dataset", "deepmimic", "--sources", "3", "--no-heldout-style",
+        _synergy(["learn", "--dataset", dataset, "--sources", "3", "--no-heldout-style",
                   "--processes", "1", "--out", str(out)])  # fmt: skip
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "design.toml").write_text(text)

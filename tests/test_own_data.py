@@ -138,3 +138,44 @@ def test_a_z_up_export_is_turned_upright(walk_take, tmp_path):
     (given,) = load_motions(tmp_path / "zup.bvh", up="y").values()
     assert given.provenance["up"] == "y"
     assert np.ptp(given.positions()[..., 2]) > 1.0  # left standing along z
+
+
+OWN_EXPERIMENT = """[experiment]
+name = "ownwalkers"
+seed = 3
+response = "rating"
+[stimuli]
+batch = "naturalness"
+dataset = "{folder}"
+render = {{ width = 64, height = 48, fps = 30, duration_s = 0.5 }}
+styles = {{ straight = "{folder}/walk01.bvh" }}
+[stimuli.factors]
+source = ["original", "offline"]
+style = ["straight"]
+viewpoint = ["side"]
+display = ["pointlight"]
+[factors]
+source = ["original", "offline"]
+"""
+
+
+def test_experiment_stimuli_learned_on_a_folder_of_own_files(own_folder, tmp_path, monkeypatch,
+                                                             capsys):
+    from experiments.design import DesignError, load
+    from experiments.stimset import models_folder, resolve
+
+    monkeypatch.setenv("SYNERGY_DATA_DIR", str(tmp_path / "cache"))  # learn and render anew
+    (tmp_path / "mine").symlink_to(own_folder, target_is_directory=True)
+    path = tmp_path / "own.toml"
+    path.write_text(OWN_EXPERIMENT.format(folder="mine"))
+    design = load(path)
+    stimset = resolve(design)
+    assert {r["source"] for r in stimset.rows} == {"offline", "original"}  # x 3 repetitions
+    models = models_folder(str(own_folder.resolve()))
+    assert models.name.startswith("models-own-") and models != models_folder()
+    model = SynergyModel.load(models / "anechoic")
+    assert model.provenance["clips"] == ["walk01", "walk02"]
+    capsys.readouterr()
+    path.write_text(OWN_EXPERIMENT.format(folder="nowhere"))
+    with pytest.raises(DesignError, match=r"\[stimuli.dataset\] 'nowhere' is neither a dataset"):
+        resolve(load(path))
