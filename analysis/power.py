@@ -42,7 +42,7 @@ def _interval(k: int, n: int) -> tuple[float, float]:
 def _rating_p(folder: Path, factor: str, a: str, b: str) -> float:
     data = load_sessions(folder)
     rows = ratings.rating_table(exclusions.kept(exclusions.apply(data)), factor)
-    table = ratings.mixed_table(ratings.mixed_model(rows, reference=a))
+    table = ratings.mixed_table(ratings.mixed_model(rows, reference=a), intervals=False)
     return float(table.loc[table["term"] == f"condition[{b}]", "p"].iloc[0])
 
 

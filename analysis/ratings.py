@@ -20,6 +20,8 @@ from analysis.errors import AnalysisError
 
 #: Columns of every model table (``models.csv``).
 MODEL_COLUMNS = ["model", "term", "estimate", "se", "ci_low", "ci_high", "p"]
+#: scipy optimisers tried by :func:`mixed_model` (the best converged REML fit is kept).
+OPTIMISERS = ("lbfgs", "powell")
 
 
 def rating_table(data: pd.DataFrame, factor: str) -> pd.DataFrame:
@@ -100,7 +102,11 @@ def mixed_model(rows: pd.DataFrame, reference: str | None = None):
 
     ``rating ~ C(condition) + (1 | participant) + (1 | stimulus)``: one group holding
     every row, no group-level random effect (``re_formula="0"``) and the two crossed
-    effects as variance components.
+    effects as variance components. The REML likelihood is maximised by each of
+    :data:`OPTIMISERS` and the converged fit with the highest likelihood is kept:
+    statsmodels' default (BFGS, then L-BFGS) often stops short on these crossed
+    designs, flagged or not, with the stimulus variance inflated (twice the true one
+    on average in the recovery of ``analysis/designs/recovery-rating.toml``).
 
     Returns
     -------
@@ -123,15 +129,21 @@ def mixed_model(rows: pd.DataFrame, reference: str | None = None):
         )
     model = smf.mixedlm(formula, data, groups=np.ones(len(data)), re_formula="0",
                         vc_formula=vc)
+    fits = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        try:
-            return model.fit(reml=True)
-        except np.linalg.LinAlgError:
-            raise AnalysisError(
-                f"the mixed model is singular ({', '.join(vc)} random effects on "
-                f"{len(data)} ratings)"
-            ) from None
+        for method in OPTIMISERS:
+            try:
+                fits.append(model.fit(reml=True, method=method))
+            except np.linalg.LinAlgError:
+                continue
+    fits = [f for f in fits if f.converged]
+    if not fits:
+        raise AnalysisError(
+            f"the mixed model did not converge or is singular ({', '.join(vc)} random "
+            f"effects on {len(data)} ratings)"
+        )
+    return max(fits, key=lambda f: f.llf)
 
 
 def fixed_model(rows: pd.DataFrame, reference: str | None = None):
@@ -151,9 +163,13 @@ def _term(name: str) -> str:
     return name
 
 
-def mixed_table(result) -> pd.DataFrame:
+def mixed_table(result, intervals: bool = True) -> pd.DataFrame:
     """Fixed effects (Wald intervals) and variance components of :func:`mixed_model`
-    (or the coefficients of :func:`fixed_model`, ``model = "ols"``)."""
+    (or the coefficients of :func:`fixed_model`, ``model = "ols"``).
+
+    The variances get 95 % profile-likelihood intervals (:mod:`analysis.variance`)
+    unless ``intervals`` is False.
+    """
     ols = not hasattr(result, "fe_params")
     fe = result.params.index if ols else result.fe_params.index
     ci = result.conf_int().loc[fe]
@@ -166,9 +182,14 @@ def mixed_table(result) -> pd.DataFrame:
     ]
     if ols:
         return pd.DataFrame(rows, columns=MODEL_COLUMNS)
+    if intervals:
+        from analysis.variance import variance_intervals
+
+        var = variance_intervals(result).drop(columns="loglik_gain").assign(model="lmm")
+        return pd.concat([pd.DataFrame(rows), var], ignore_index=True)[MODEL_COLUMNS]
     names = result.model.exog_vc.names
-    for name, var in zip(names, np.atleast_1d(result.vcomp), strict=True):
-        rows.append({"model": "lmm", "term": f"var({name})", "estimate": float(var)})
+    for name, v in zip(names, np.atleast_1d(result.vcomp), strict=True):
+        rows.append({"model": "lmm", "term": f"var({name})", "estimate": float(v)})
     rows.append({"model": "lmm", "term": "var(residual)", "estimate": float(result.scale)})
     return pd.DataFrame(rows, columns=MODEL_COLUMNS)
 
@@ -266,3 +287,42 @@ def true_rating_means(observer: dict, levels: list[str]) -> dict[str, float]:
     cuts = np.asarray(r["cutpoints"], dtype=float)
     return {lv: float(1 + stats.norm.cdf((float(r["means"][lv]) - cuts) / sigma).sum())
             for lv in levels}
+
+
+def true_rating_variances(observer: dict, levels: list[str], nodes: int = 40) -> dict[str, float]:
+    """Participant and stimulus variances of the simulated observer on the 1..7 scale.
+
+    The mixed model on the ratings estimates the variance of a participant's (a
+    stimulus's) expected rating, not of the latent offset u (v): with
+    ``s_v^2 = sd_participant^2 + sd_noise^2`` the stimulus's expected rating in
+    condition c is ``g_c(v) = 1 + sum_j Phi((mu_c + v - theta_j) / s_v)``, and the
+    stimulus variance is ``Var_v g_c(v)`` (stimuli are nested in conditions; the mean
+    over the ``levels``); the participant's is ``Var_u mean_c h_c(u)`` with
+    ``h_c(u) = 1 + sum_j Phi((mu_c + u - theta_j) / s_u)``,
+    ``s_u^2 = sd_stimulus^2 + sd_noise^2``. Expectations over u, v ~ N(0, sd^2) by
+    Gauss-Hermite quadrature with ``nodes`` nodes.
+
+    Returns
+    -------
+    dict
+        ``participant``, ``stimulus`` (rating units squared).
+    """
+    r = observer["rating"]
+    cuts = np.asarray(r["cutpoints"], dtype=float)
+    mu = np.array([float(r["means"][lv]) for lv in levels])
+    x, w = np.polynomial.hermite_e.hermegauss(nodes)
+    w = w / w.sum()
+
+    def expected(sd_effect: float, sd_rest: float) -> np.ndarray:
+        """(levels, nodes): expected rating at effect = sd_effect * node."""
+        z = (mu[:, None, None] + sd_effect * x[None, :, None] - cuts) / sd_rest
+        return 1 + stats.norm.cdf(z).sum(axis=-1)
+
+    def var(g: np.ndarray) -> np.ndarray:
+        m = g @ w
+        return (g - m[..., None]) ** 2 @ w
+
+    sd_u, sd_v, sd_e = (float(r[k]) for k in ("sd_participant", "sd_stimulus", "sd_noise"))
+    g = expected(sd_v, np.hypot(sd_u, sd_e))
+    h = expected(sd_u, np.hypot(sd_v, sd_e)).mean(axis=0)
+    return {"participant": float(var(h)), "stimulus": float(var(g).mean())}

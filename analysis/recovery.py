@@ -13,8 +13,11 @@ truth and how often a null effect comes out significant:
   condition at alpha = 0.05;
 - psychometric threshold and scale: psignifit's 95 % credible intervals of the pooled
   fit of each data set against ``a`` and ``b`` of ``[observer.choice]``;
-- variances: mean estimates of the participant and stimulus variances (rating scale)
-  against the observer's, linearised to the rating scale at the grand mean.
+- variances: REML estimates of the participant and stimulus variances with 95 %
+  profile-likelihood intervals (:mod:`analysis.variance`) against the observer's
+  variances of a participant's and a stimulus's expected rating on the 1..7 scale
+  (:func:`analysis.ratings.true_rating_variances`; the model is fitted to the ratings,
+  so its variances live on that scale, not on the latent one).
 """
 
 from __future__ import annotations
@@ -28,13 +31,13 @@ from typing import TextIO
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from analysis import exclusions, ratings
 from analysis.choices import choice_trials, fit_psychometric
 from analysis.errors import AnalysisError
 from analysis.io import load_sessions
 from analysis.simulation import read_design, simulate_sessions
+from analysis.variance import variance_intervals
 
 DESIGNS = Path(__file__).parent / "designs"
 RATING_DESIGN = DESIGNS / "recovery-rating.toml"
@@ -49,15 +52,8 @@ def _interval(k: int, n: int) -> list[float]:
     return [round(float(lo), 4), round(float(hi), 4)]
 
 
-def _rating_scale_slope(observer: dict) -> float:
-    """d E[R] / d latent at the mean of the condition means (for the variance check)."""
-    r = observer["rating"]
-    sigma = np.sqrt(r["sd_participant"] ** 2 + r["sd_stimulus"] ** 2 + r["sd_noise"] ** 2)
-    mu = np.mean([float(v) for v in r["means"].values()])
-    return float(stats.norm.pdf((mu - np.asarray(r["cutpoints"])) / sigma).sum() / sigma)
-
-
-def fit_rating_dataset(folder: Path) -> tuple[pd.DataFrame, float, dict]:
+def fit_rating_dataset(folder: Path, variances: bool = True) -> tuple[pd.DataFrame, float,
+                                                                      pd.DataFrame | None]:
     """Fit one simulated rating data set.
 
     Returns
@@ -66,8 +62,12 @@ def fit_rating_dataset(folder: Path) -> tuple[pd.DataFrame, float, dict]:
         ``term``, ``estimate``, ``ci_low``, ``ci_high``, ``truth``, ``covered``.
     p_condition : float
         p of the omnibus Wald test of condition.
-    variances : dict
-        Estimated and linearised-true participant and stimulus variances.
+    variances : DataFrame or None
+        The same columns (+ ``loglik_gain``) for ``var(participant)`` and
+        ``var(stimulus)``: REML estimates with 95 % profile-likelihood intervals
+        (:func:`analysis.variance.variance_intervals`) against the observer's variances
+        on the rating scale (:func:`analysis.ratings.true_rating_variances`); None
+        unless ``variances``.
     """
     data, infos = load_sessions(folder, with_info=True)
     observer = infos[0].observer
@@ -76,23 +76,35 @@ def fit_rating_dataset(folder: Path) -> tuple[pd.DataFrame, float, dict]:
     factor = observer["rating"]["factor"]
     rows = ratings.rating_table(exclusions.kept(exclusions.apply(data)), factor)
     fit = ratings.mixed_model(rows)
-    table = ratings.mixed_table(fit)
+    table = ratings.mixed_table(fit, intervals=False)
     levels = [str(v) for v in rows["condition"].cat.categories]
     truth = ratings.true_rating_means(observer, levels)
     eff = table[table["term"].str.startswith("condition[")].copy()
     eff["truth"] = [truth[t[len("condition["):-1]] - truth[levels[0]] for t in eff["term"]]
     eff["covered"] = (eff["ci_low"] <= eff["truth"]) & (eff["truth"] <= eff["ci_high"])
-    s2 = _rating_scale_slope(observer) ** 2
-    r = observer["rating"]
-    var = dict(zip(table["term"], table["estimate"], strict=True))
-    variances = {
-        "participant_estimate": var.get("var(participant)", np.nan),
-        "participant_true_linearised": s2 * r["sd_participant"] ** 2,
-        "stimulus_estimate": var.get("var(stimulus)", np.nan),
-        "stimulus_true_linearised": s2 * r["sd_stimulus"] ** 2,
-    }
+    var = None
+    if variances:
+        true_var = ratings.true_rating_variances(observer, levels)
+        var = variance_intervals(fit, ["var(participant)", "var(stimulus)"])
+        var["truth"] = [true_var[t[len("var("):-1]] for t in var["term"]]
+        var["covered"] = (var["ci_low"] <= var["truth"]) & (var["truth"] <= var["ci_high"])
     return eff[["term", "estimate", "ci_low", "ci_high", "truth", "covered"]], \
-        ratings.condition_test(fit)[1], variances
+        ratings.condition_test(fit)[1], var
+
+
+def _variance_summary(var: pd.DataFrame) -> dict:
+    """Coverage (with Clopper-Pearson intervals), mean estimate and truth per variance."""
+    out = {}
+    for name in ("participant", "stimulus"):
+        rows = var[var["term"] == f"var({name})"]
+        k, n = int(rows["covered"].sum()), len(rows)
+        out[f"coverage_{name}_variance"] = k / n
+        out[f"coverage_{name}_variance_ci"] = _interval(k, n)
+        out[f"variance_{name}_mean_estimate"] = round(float(rows["estimate"].mean()), 4)
+        out[f"variance_{name}_true"] = round(float(rows["truth"].iloc[0]), 4)
+    out["variance_intervals"] = "REML profile likelihood (chi2_1 0.95), rating scale"
+    out["max_loglik_gain"] = round(float(var["loglik_gain"].max()), 6)
+    return out
 
 
 def fit_threshold_datasets(folder: Path, participants: int) -> pd.DataFrame:
@@ -148,7 +160,10 @@ def run_recovery(datasets: int = 50, participants: int = 8, seed: int = 0,
     dict
         ``coverage_rating_effects``, ``coverage_threshold``, ``false_positive_rate``
         (fractions) with their 95 % Clopper-Pearson intervals (``*_ci``), the counts,
-        ``coverage_b`` (psychometric scale), the variance check and the settings.
+        ``coverage_b`` (psychometric scale), ``coverage_participant_variance`` and
+        ``coverage_stimulus_variance`` (with ``*_ci``, mean estimates and truths),
+        ``max_loglik_gain`` (how far the best statsmodels fit fell short of the REML
+        maximum, at most) and the settings.
     """
     if datasets < 1 or participants < 2:
         raise AnalysisError("--datasets must be >= 1 and --participants >= 2")
@@ -166,26 +181,29 @@ def run_recovery(datasets: int = 50, participants: int = 8, seed: int = 0,
                               {"observer.stimulus_seed": s})
             eff, _, var = fit_rating_dataset(folder)
             effects.append(eff.assign(dataset=i))
-            variances.append(var)
+            variances.append(var.assign(dataset=i))
             folder = simulate(rating_design, work / f"null-{s}", participants, s,
                               {"observer.stimulus_seed": s, **null_means})
-            p_null.append(fit_rating_dataset(folder)[1])
+            p_null.append(fit_rating_dataset(folder, variances=False)[1])
             if progress is not None:
-                print(f"rating data set {i + 1}/{datasets}: covered {int(eff['covered'].sum())}/"
-                      f"{len(eff)}, null p = {p_null[-1]:.3f}", file=progress, flush=True)
+                print(f"rating data set {i + 1}/{datasets}: effects covered "
+                      f"{int(eff['covered'].sum())}/{len(eff)}, variances covered "
+                      f"{int(var['covered'].sum())}/{len(var)}, null p = {p_null[-1]:.3f}",
+                      file=progress, flush=True)  # fmt: skip
         folder = simulate(staircase_design, work / "staircase", participants * datasets, seed, {})
         thresholds = fit_threshold_datasets(folder, participants)
         if progress is not None:
             print(f"threshold: {int(thresholds['covered'].sum())}/{len(thresholds)} covered",
                   file=progress, flush=True)
         eff = pd.concat(effects, ignore_index=True)
+        var = pd.concat(variances, ignore_index=True)
         if out is not None:
             eff.to_csv(work / "recovery_ratings.csv", index=False)
+            var.to_csv(work / "recovery_variances.csv", index=False)
             thresholds.to_csv(work / "recovery_threshold.csv", index=False)
     finally:
         if out is None:
             shutil.rmtree(work, ignore_errors=True)
-    var = pd.DataFrame(variances).mean()
     k_eff, n_eff = int(eff["covered"].sum()), len(eff)
     k_thr, n_thr = int(thresholds["covered"].sum()), len(thresholds)
     k_fp = int((np.asarray(p_null) < 0.05).sum())
@@ -200,10 +218,7 @@ def run_recovery(datasets: int = 50, participants: int = 8, seed: int = 0,
         "false_positive_rate": k_fp / len(p_null),
         "false_positive_rate_ci": _interval(k_fp, len(p_null)),
         "null_datasets": len(p_null),
-        "variance_participant_mean_estimate": round(float(var["participant_estimate"]), 4),
-        "variance_participant_true_linearised": round(float(var["participant_true_linearised"]), 4),
-        "variance_stimulus_mean_estimate": round(float(var["stimulus_estimate"]), 4),
-        "variance_stimulus_true_linearised": round(float(var["stimulus_true_linearised"]), 4),
+        **_variance_summary(var),
         "datasets": datasets,
         "participants": participants,
         "seconds": round(time.perf_counter() - t0, 1),

@@ -23,6 +23,16 @@ def test_recovery_small(tmp_path):
     assert res["coverage_rating_effects"] >= 14 / 18
     assert res["coverage_threshold"] >= 4 / 6
     assert res["false_positive_rate"] <= 2 / 6
+    # variances: profile-likelihood intervals against the rating-scale truth, every fit
+    # at the REML maximum (statsmodels' default optimiser left the stimulus variance at
+    # twice the truth on average)
+    assert res["coverage_participant_variance"] >= 4 / 6
+    assert res["coverage_stimulus_variance"] >= 4 / 6
+    assert res["max_loglik_gain"] < 1e-3
+    var = pd.read_csv(tmp_path / "recovery_variances.csv")
+    assert len(var) == 12 and (var["ci_low"] <= var["estimate"]).all()
+    stim = var[var["term"] == "var(stimulus)"]
+    assert abs(stim["estimate"].mean() - res["variance_stimulus_true"]) < 0.05
     thr = pd.read_csv(tmp_path / "recovery_threshold.csv")
     assert np.all(thr["threshold_true"] == 0.5) and abs(thr["threshold"].mean() - 0.5) < 0.08
     # the sessions were written by the sessions' own command and are kept in `out`

@@ -125,6 +125,8 @@ def test_analyze_ratings_contract(sessions, tmp_path):
     lmm = models[models["model"] == "lmm"].set_index("term")
     assert {"condition[offline]", "condition[pca]", "var(participant)",
             "var(stimulus)"} <= set(lmm.index)  # fmt: skip
+    var = lmm.loc[["var(participant)", "var(stimulus)", "var(residual)"]]
+    assert ((var["ci_low"] <= var["estimate"]) & (var["estimate"] < var["ci_high"])).all()
     # the lowest latent mean (pca 3.8 vs original 5.5) comes out lowest in both models
     ordinal = models[models["model"] == "ordinal"].set_index("term")
     assert lmm.loc["condition[pca]", "estimate"] < 0 and ordinal.loc["condition[pca]",
