@@ -17,8 +17,6 @@ from synergy_core.body.motion import Motion
 from synergy_core.body.skeleton import Skeleton
 from synergy_core.errors import DataFormatError
 
-RUN_KEYS = ("positions", "parents", "joint_names", "fps")
-
 
 @dataclass(frozen=True)
 class Figures:
@@ -106,24 +104,12 @@ class Figures:
 
     @classmethod
     def from_run(cls, path: str | Path) -> Figures:
-        """Read a crowd run file (``run.npz`` of ``synergy simulate``)."""
-        path = Path(path)
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                missing = [k for k in RUN_KEYS if k not in z.files]
-                if missing:
-                    raise DataFormatError(
-                        f"{path}: run file lacks the key(s) {', '.join(missing)}; "
-                        f"expected {', '.join(RUN_KEYS)}"
-                    )
-                return cls(
-                    z["positions"],
-                    z["parents"],
-                    tuple(str(n) for n in z["joint_names"]),
-                    float(z["fps"]),
-                )
-        except (OSError, ValueError) as err:
-            raise DataFormatError(f"{path}: not a readable run file ({err})") from err
+        """Read a crowd run file (``run.npz`` of ``synergy simulate``), checked on load
+        (:func:`stimuli.runfile.read_run`)."""
+        from stimuli.runfile import read_run
+
+        run = read_run(path)
+        return cls(run["positions"], run["parents"], tuple(run["joint_names"]), run["fps"])
 
     def resampled(self, fps: float) -> Figures:
         """The same clip at another frame rate, by linear interpolation of positions.
