@@ -17,7 +17,7 @@ from pathlib import Path
 from stimuli.limits import RENDER_RANGES, check_clip_memory
 from stimuli.options import add_options as add_biomotion_options
 from stimuli.pointlight import CONDITIONS
-from synergy_core.cli.data_map import add_joint_map_option, add_repair_option, joint_map_of
+from synergy_core.cli.data_map import add_joint_map_option, add_reading_options, joint_map_of
 from synergy_core.cli.progress import Progress, counted
 from synergy_core.config import option
 from synergy_core.errors import SynergyError
@@ -91,7 +91,7 @@ def register(sub) -> None:
     r.add_argument("--force", action="store_true",
                    help="replace an existing file or a folder of PNG frames")  # fmt: skip
     add_joint_map_option(r)
-    add_repair_option(r)
+    add_reading_options(r)
     r.set_defaults(func=_render)
 
     b = s.add_parser("batch", help="render every cell of a design TOML, with manifest.csv")
@@ -109,7 +109,7 @@ def register(sub) -> None:
     m.add_argument("--avatar", type=option(0, 10**6, integer=True), default=0,
                    help="which avatar of a crowd run")  # fmt: skip
     add_joint_map_option(m)
-    add_repair_option(m)
+    add_reading_options(m)
     m.set_defaults(func=_markers)
 
 

@@ -63,10 +63,10 @@ def main(argv: list[str] | None = None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help()
         return 0
-    from synergy_core.cli.data_map import repairs_reported
+    from synergy_core.cli.data_map import reading_given, repairs_reported
 
     try:
-        with sigterm_as_interrupt(), repairs_reported(args):
+        with sigterm_as_interrupt(), repairs_reported(args), reading_given(args):
             return int(args.func(args) or 0)
     except SynergyError as err:
         print(f"synergy: error: {err}", file=sys.stderr)

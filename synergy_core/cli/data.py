@@ -8,7 +8,7 @@ import json
 from synergy_core.atomic import atomic_path
 from synergy_core.cli.data_map import (
     add_joint_map_option,
-    add_repair_option,
+    add_reading_options,
     joint_map_of,
     register_map,
 )
@@ -27,14 +27,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     i = dsub.add_parser("info", help="clips, frames, rates, durations, joints")
     i.add_argument("source", metavar="NAME_OR_PATH", help="dataset name, file or folder")
     i.add_argument("--json", action="store_true", help="print one JSON object")
-    add_repair_option(i)
+    add_reading_options(i)
     i.set_defaults(func=_info)
 
     c = dsub.add_parser("cycles", help="detect and label gait cycles, write a CSV table")
     c.add_argument("source", metavar="NAME_OR_PATH", help="dataset name, file or folder")
     c.add_argument("--out", required=True, metavar="FILE.csv")
     add_joint_map_option(c)
-    add_repair_option(c)
+    add_reading_options(c)
     c.set_defaults(func=_cycles)
 
     register_map(dsub)

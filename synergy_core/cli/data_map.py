@@ -7,8 +7,8 @@ prints, for every rig in FILE (a motion file, a folder or a dataset name), each 
 name rules), ``geometry`` (the skeleton's geometry) or ``override`` (the joint-map
 file). ``--json`` prints one object ``{"source", "clips", "roles": {role: {"joint",
 "method"}}, "missing", "rigs": [...]}`` (top-level keys: the first rig).
-Also home of the ``--joint-map`` and ``--repair`` options every command that reads
-motion files shares.
+Also home of the ``--joint-map``, ``--repair``, ``--units`` and ``--up`` options every
+command that reads motion files shares.
 """
 
 from __future__ import annotations
@@ -40,8 +40,12 @@ def joint_map_of(args: argparse.Namespace) -> dict[str, str] | None:
     return None if path is None else load_joint_map(path)
 
 
-def add_repair_option(parser: argparse.ArgumentParser) -> None:
-    """Add ``--repair``: interpolate physically impossible frames instead of refusing them."""
+def add_reading_options(parser: argparse.ArgumentParser) -> None:
+    """Add ``--repair`` (interpolate physically impossible frames instead of refusing
+    them), ``--units`` and ``--up`` (the files' length unit and up axis instead of the
+    detected ones, :mod:`synergy_core.io.given`)."""
+    from synergy_core.io.given import UNITS, UPS
+
     parser.add_argument(
         "--repair",
         action="store_true",
@@ -49,6 +53,19 @@ def add_repair_option(parser: argparse.ArgumentParser) -> None:
         "beyond 10 km, faster than 1000 m/s, angles beyond 1e4 degrees) by interpolation "
         "and report them, instead of refusing the file",
     )
+    parser.add_argument("--units", choices=UNITS, help="length unit of the motion files "
+                        "read (default: detected; DeepMimic files are metres)")
+    parser.add_argument("--up", choices=UPS, help="up axis of the motion files read "
+                        "(default: detected from the legs, or C3D's POINT:Y_SCREEN)")
+
+
+@contextlib.contextmanager
+def reading_given(args: argparse.Namespace) -> Iterator[None]:
+    """While a command runs: the ``--units`` and ``--up`` it was given reach every reader."""
+    from synergy_core.io.given import reading_given as given
+
+    with given(getattr(args, "units", None), getattr(args, "up", None)):
+        yield
 
 
 @contextlib.contextmanager
@@ -82,7 +99,7 @@ def register_map(dsub) -> None:
     m.add_argument("source", metavar="FILE", help="motion file, folder or dataset name")
     m.add_argument("--json", action="store_true", help="print one JSON object")
     add_joint_map_option(m)
-    add_repair_option(m)
+    add_reading_options(m)
     m.set_defaults(func=_map)
 
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from synergy_core.cli.data_map import add_joint_map_option, add_repair_option, joint_map_of
+from synergy_core.cli.data_map import add_joint_map_option, add_reading_options, joint_map_of
 from synergy_core.cli.progress import Progress
 from synergy_core.config import option
 from synergy_core.errors import SynergyError
@@ -46,7 +46,7 @@ def register(sub) -> None:
     p.add_argument("--dataset", default="deepmimic", metavar="NAME_OR_PATH",
                    help="deepmimic, walk-take, or a file or folder of one's own motion files")
     add_joint_map_option(p)
-    add_repair_option(p)
+    add_reading_options(p)
     p.add_argument("--sources", default="1-8", help="numbers of sources, e.g. 1-8 or 2,3,4")
     p.add_argument("--out", required=True, type=Path, help="output folder")
     p.add_argument("--T", type=option(8, 10000, integer=True),

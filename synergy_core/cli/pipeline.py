@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from pathlib import Path
 
-from synergy_core.cli.data_map import add_repair_option
+from synergy_core.cli.data_map import add_reading_options
 from synergy_core.errors import SynergyError
 
 
@@ -28,12 +28,16 @@ class PipelineContext:
     results: dict = field(default_factory=dict)
     joint_map: Path | None = None
     repair: bool = False
+    units: str | None = None
+    up: str | None = None
 
     def reading_options(self) -> list[str]:
-        """``--joint-map FILE`` and ``--repair`` as given, for the commands a stage runs."""
-        return (["--joint-map", str(self.joint_map)] if self.joint_map else []) + (
-            ["--repair"] if self.repair else []
-        )
+        """``--joint-map FILE``, ``--repair``, ``--units`` and ``--up`` as given, for the
+        commands a stage runs."""
+        return ((["--joint-map", str(self.joint_map)] if self.joint_map else [])
+                + (["--repair"] if self.repair else [])
+                + (["--units", self.units] if self.units else [])
+                + (["--up", self.up] if self.up else []))
 
     def report(self, line: str = "") -> None:
         print(line, flush=True)
@@ -49,7 +53,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="dataset name, or a file or folder of one's own files (deepmimic)")
     p.add_argument("--joint-map", type=Path, metavar="FILE.toml",
                    help="joint roles for rigs the names and geometry do not settle")
-    add_repair_option(p)
+    add_reading_options(p)
     p.add_argument("--only", nargs="*", metavar="STAGE", help="run only these stages")
     p.add_argument("--quick", action="store_true", help="shorter runs (for tests)")
     p.set_defaults(func=_run)
@@ -63,7 +67,8 @@ def stages() -> list:
 
 def _run(args) -> int:
     ctx = PipelineContext(out=Path(args.out), dataset=args.dataset, quick=args.quick,
-                          joint_map=args.joint_map, repair=args.repair)
+                          joint_map=args.joint_map, repair=args.repair, units=args.units,
+                          up=args.up)
     if ctx.joint_map is not None:
         from synergy_core.body.jointmap import load_joint_map
 

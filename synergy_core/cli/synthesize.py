@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from synergy_core.atomic import atomic_path
-from synergy_core.cli.data_map import add_joint_map_option, add_repair_option, joint_map_of
+from synergy_core.cli.data_map import add_joint_map_option, add_reading_options, joint_map_of
 from synergy_core.cli.progress import Progress
 from synergy_core.config import fits_in_memory, option
 from synergy_core.demixing.model_store import load_model, model_files
@@ -67,7 +67,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="dataset (or file or folder of one's own files) of the original cycles "
                    "(default: the one the model was learned from)")
     add_joint_map_option(p)
-    add_repair_option(p)
+    add_reading_options(p)
     p.set_defaults(func=_run)
 
 

@@ -31,9 +31,10 @@ from synergy_core.body.motion import Motion
 from synergy_core.body.rotations import euler_to_matrix
 from synergy_core.body.skeleton import Skeleton
 from synergy_core.errors import DataFormatError
+from synergy_core.io.given import given_units
 
 INCH_M = 0.0254
-UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": INCH_M}
+UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": INCH_M, "inch": INCH_M}
 _HUMAN_CHAIN_M = (0.4, 2.5)  # longest root-to-leaf chain of a human rig, metres
 
 
@@ -339,7 +340,7 @@ def read_asf_amc(asf_path: str | Path, amc_path: str | Path, fps: float = 120.0,
     """
     asf_path, amc_path = Path(asf_path), Path(amc_path)
     asf = read_asf(asf_path)
-    scale = _scale(asf, units, asf_path)
+    scale = _scale(asf, given_units(units), asf_path)
     skel, bone_of = asf_skeleton(asf, scale)
     _, values, degrees = read_amc(amc_path, asf)
     to_rad = np.pi / 180.0 if degrees else 1.0

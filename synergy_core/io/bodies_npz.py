@@ -37,6 +37,7 @@ from synergy_core.body.rotations import quat_to_matrix
 from synergy_core.body.skeleton import Skeleton
 from synergy_core.errors import DataFormatError
 from synergy_core.io.bvh import UNIT_SCALES, detect_units
+from synergy_core.io.given import given_units
 from synergy_core.io.plausible import check_positions
 
 KEYS = ("fps", "body_names", "body_positions", "body_rotations")
@@ -129,8 +130,9 @@ def read_body_npz(path: str | Path, units: str = "auto", name: str | None = None
     Parameters
     ----------
     path : path-like
-    units : {"auto", "m", "cm", "mm"}
-        Length unit of the file; ``"auto"`` detects it from the rest skeleton.
+    units : {"auto", "m", "cm", "mm", "in"}
+        Length unit of the file; ``"auto"`` detects it from the rest skeleton (or takes
+        the command's ``--units``, :mod:`synergy_core.io.given`).
     name : str, optional
         Clip name (default: file stem).
 
@@ -148,6 +150,7 @@ def read_body_npz(path: str | Path, units: str = "auto", name: str | None = None
         a rigid tree, or an unknown unit.
     """
     path = Path(path)
+    units = given_units(units)
     if units != "auto" and units not in UNIT_SCALES:
         raise DataFormatError(f"{path}: unknown units {units!r}; use auto, "
                               f"{', '.join(UNIT_SCALES)}")

@@ -50,11 +50,12 @@ import numpy as np
 from synergy_core.body.motion import Motion
 from synergy_core.body.skeleton import Skeleton
 from synergy_core.errors import DataFormatError
+from synergy_core.io.given import given_units
 from synergy_core.io.plausible import MAX_ANGLE_DEG, check_angles, check_positions, repair_asked
 
 CHANNEL_NAMES = tuple(f"{a}{kind}" for kind in ("position", "rotation") for a in "XYZ")
 _CANONICAL = {c.lower(): c for c in CHANNEL_NAMES}
-UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254}
 DEFAULT_JOINT_CHANNELS = ("Zrotation", "Xrotation", "Yrotation")
 DEFAULT_ROOT_CHANNELS = ("Xposition", "Yposition", "Zposition") + DEFAULT_JOINT_CHANNELS
 # no bone is longer than 1e9 units (1000 km in mm); larger offsets are corrupt
@@ -84,8 +85,9 @@ def read_bvh(path: str | Path, units: str = "auto", repair: bool = False) -> Mot
     Parameters
     ----------
     path : path-like
-    units : {"auto", "m", "cm", "mm"}
-        Length unit of the file; ``"auto"`` detects it from the rest skeleton.
+    units : {"auto", "m", "cm", "mm", "in"}
+        Length unit of the file; ``"auto"`` detects it from the rest skeleton (or takes
+        the command's ``--units``, :mod:`synergy_core.io.given`).
     repair : bool
         Interpolate physically impossible root frames and warn, instead of refusing
         the file (:func:`synergy_core.io.plausible.check_positions`).
@@ -107,8 +109,9 @@ def read_bvh(path: str | Path, units: str = "auto", repair: bool = False) -> Mot
         names the file and the line or frame.
     """
     path = Path(path)
+    units = given_units(units)
     if units != "auto" and units not in UNIT_SCALES:
-        raise DataFormatError(f"{path}: unknown units {units!r}; use auto, m, cm or mm")
+        raise DataFormatError(f"{path}: unknown units {units!r}; use auto, m, cm, mm or in")
     try:
         raw = path.read_bytes()
     except OSError as err:

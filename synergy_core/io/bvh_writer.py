@@ -35,7 +35,7 @@ def write_bvh(motion: Motion, path: str | Path, units: str = "m") -> None:
     ----------
     motion : Motion
     path : path-like
-    units : {"m", "cm", "mm"}
+    units : {"m", "cm", "mm", "in"}
         Length unit of the written file (MotionBuilder and many rigs use cm).
 
     Raises
@@ -47,7 +47,7 @@ def write_bvh(motion: Motion, path: str | Path, units: str = "m") -> None:
     """
     path = Path(path)
     if units not in UNIT_SCALES:
-        raise DataFormatError(f"{path}: unknown units {units!r}; use m, cm or mm")
+        raise DataFormatError(f"{path}: unknown units {units!r}; use m, cm, mm or in")
     scale = 1.0 / UNIT_SCALES[units]
     sk = motion.skeleton
     for what, values in (("rotations", motion.rotations), ("root_positions", motion.root_positions),

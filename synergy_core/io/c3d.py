@@ -26,9 +26,10 @@ import pandas as pd
 from synergy_core.atomic import atomic_path
 from synergy_core.body.markers import MarkerError, Markers
 from synergy_core.errors import DataFormatError, OutputError, require
+from synergy_core.io.given import given_units, given_up
 from synergy_core.io.plausible import check_positions
 
-UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254}
 # (x, y, z) z-up -> (x, z, -y) y-up, and back
 _Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 
@@ -90,7 +91,9 @@ def read_c3d(path: str | Path, up: str = "auto", repair: bool = False) -> Marker
     path : path-like
     up : {"auto", "y", "z"}
         The file's vertical axis; ``"auto"`` reads ``POINT:Y_SCREEN`` (``+Y`` means
-        y up) and assumes z up (the Vicon convention) otherwise.
+        y up) and assumes z up (the Vicon convention) otherwise. A command's ``--up``
+        and ``--units`` (:mod:`synergy_core.io.given`) override the file's axis and
+        ``POINT:UNITS``.
     repair : bool
         Interpolate physically impossible frames (a marker kilometres away or jumping
         faster than 1000 m/s) and warn, instead of refusing the file
@@ -131,6 +134,7 @@ def read_c3d(path: str | Path, up: str = "auto", repair: bool = False) -> Marker
     labels = labels[:n_markers]
     units_raw = _parameter(c3d, "POINT", "UNITS")
     units = str(units_raw[0]).strip().lower() if units_raw else ""
+    units = given_units("auto") if given_units("auto") != "auto" else units  # --units wins
     if units not in UNIT_SCALES:
         raise DataFormatError(
             f"{path}: parameter POINT:UNITS is {units!r}; expected one of {', '.join(UNIT_SCALES)}"
@@ -141,6 +145,7 @@ def read_c3d(path: str | Path, up: str = "auto", repair: bool = False) -> Marker
         raise DataFormatError(
             f"{path}: parameter POINT:RATE is {rate_raw!r}; expected a rate of 0.1 to 1e5 Hz"
         )
+    up = given_up(up)
     if up == "auto":
         screen = _parameter(c3d, "POINT", "Y_SCREEN")
         up = "y" if screen and str(screen[0]).strip().upper() == "+Y" else "z"

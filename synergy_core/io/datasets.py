@@ -309,7 +309,8 @@ def load_motions(source: str | Path, joint_map: dict | None = None, up: str = "a
     C3D files with the Plug-in Gait marker set become joint-centre motions
     (:func:`synergy_core.io.plugingait.markers_to_motion`); other marker files are left
     out. A motion standing along another axis than +y (a z-up export) is turned upright
-    (:func:`synergy_core.body.jointmap.to_y_up`, ``up`` detected or given). Every motion's
+    (:func:`synergy_core.body.jointmap.to_y_up`, ``up`` detected or given, here or by a
+    command's ``--up``, :mod:`synergy_core.io.given`). Every motion's
     skeleton gets its resolved joint map
     (:func:`synergy_core.body.jointmap.attach_roles`: names, then geometry, then
     ``joint_map``).
@@ -320,7 +321,8 @@ def load_motions(source: str | Path, joint_map: dict | None = None, up: str = "a
     joint_map : dict, optional
         Role -> joint name overrides.
     up : {"auto", "x", "y", "z", "-x", "-y", "-z"}
-        The files' up axis.
+        The files' up axis (C3D files take theirs from the reader: ``POINT:Y_SCREEN`` or
+        ``--up``).
 
     Returns
     -------
@@ -334,6 +336,7 @@ def load_motions(source: str | Path, joint_map: dict | None = None, up: str = "a
     """
     from synergy_core.body.jointmap import attach_all, to_y_up
     from synergy_core.body.markers import Markers
+    from synergy_core.io.given import given_up
     from synergy_core.io.plugingait import is_plug_in_gait, markers_to_motion
 
     out = {}
@@ -342,7 +345,9 @@ def load_motions(source: str | Path, joint_map: dict | None = None, up: str = "a
             if not is_plug_in_gait(clip.labels):
                 continue
             clip = markers_to_motion(clip)
-        out[name] = to_y_up(clip, up)
+        # the C3D reader turned its markers upright already (its own up, or --up)
+        out[name] = clip if clip.provenance.get("format") == "c3d" else to_y_up(
+            clip, given_up(up))
     if not out:
         raise DataFormatError(
             f"{source}: no motion (marker files need the Plug-in Gait marker set)"
