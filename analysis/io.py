@@ -84,8 +84,8 @@ class SessionInfo:
         if isinstance(target, dict) and len(target) == 1:
             ((factor, level),) = target.items()
             return str(factor), str(level)
-        # 2AFC without Design.target: the trial's factor column holds the foil; the
-        # target is named by its role
+        # a sidecar written before the sessions recorded Design.target (2AFC): the
+        # trial's factor column holds the foil; the target is named by its role
         choice = (self.observer or {}).get("choice") or {}
         if self.response == "2afc" and choice.get("factor") in self.factors:
             return str(choice["factor"]), "target"

@@ -302,6 +302,10 @@ class Session:
                 "response": self.design.response,
                 "order_seed": self.design.order_seed(self.participant, self.session),
                 "n_trials": len(self.plans),
+                # the target condition ({factor: level}) of forced-choice and yes/no
+                # designs, which the trial rows do not show (their column holds the foil)
+                **({"target": dict(self.design.response_opts["target"])}
+                   if self.design.response_opts.get("target") else {}),
             },  # fmt: skip
             "Stimuli": {"manifest": str(self.stimset.manifest) if self.stimset else None},
             "SoftwareVersions": software_versions(),
