@@ -26,7 +26,7 @@ import numpy as np
 import pandas as pd
 
 from analysis import exclusions, ratings
-from analysis.choices import choice_trials, psychometric
+from analysis.choices import choice_trials, fit_psychometric
 from analysis.errors import AnalysisError
 from analysis.io import load_sessions
 from analysis.simulation import read_design, simulate_sessions
@@ -52,8 +52,14 @@ def _thresholds(folder: Path, sigmoid: str) -> np.ndarray:
     if intensity is None:
         raise AnalysisError(f"{folder}: the forced-choice sessions have no intensity column")
     trials = choice_trials(exclusions.kept(exclusions.apply(data)))
-    table, _ = psychometric(trials, intensity, sigmoid)
-    return table.loc[table["participant"] != "pooled", "threshold"].to_numpy()
+    x = pd.to_numeric(trials[intensity], errors="coerce")
+    if x.isna().any():
+        raise AnalysisError(f"{folder}: intensity column {intensity!r} has non-numeric values")
+    trials = trials.assign(_x=x.to_numpy())
+    # per participant only (the pooled fit of analysis.choices.psychometric is not needed)
+    return np.array([fit_psychometric(g["_x"].to_numpy(), g["correct"].to_numpy(),
+                                      sigmoid)["threshold"]
+                     for _, g in trials.groupby("participant", observed=True)])  # fmt: skip
 
 
 def power_analysis(design: str | Path, effect: float, participants: list[int], reps: int = 20,
