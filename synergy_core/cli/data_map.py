@@ -44,8 +44,6 @@ def add_reading_options(parser: argparse.ArgumentParser) -> None:
     """Add ``--repair`` (interpolate physically impossible frames instead of refusing
     them), ``--units`` and ``--up`` (the files' length unit and up axis instead of the
     detected ones, :mod:`synergy_core.io.given`)."""
-    from synergy_core.io.given import UNITS, UPS
-
     parser.add_argument(
         "--repair",
         action="store_true",
@@ -53,9 +51,9 @@ def add_reading_options(parser: argparse.ArgumentParser) -> None:
         "beyond 10 km, faster than 1000 m/s, angles beyond 1e4 degrees) by interpolation "
         "and report them, instead of refusing the file",
     )
-    parser.add_argument("--units", choices=UNITS, help="length unit of the motion files "
-                        "read (default: detected; DeepMimic files are metres)")
-    parser.add_argument("--up", choices=UPS, help="up axis of the motion files read "
+    parser.add_argument("--units", choices=("m", "cm", "mm", "in"), help="length unit of "
+                        "the motion files read (default: detected; DeepMimic files are metres)")
+    parser.add_argument("--up", choices=("y", "z"), help="up axis of the motion files read "
                         "(default: detected from the legs, or C3D's POINT:Y_SCREEN)")
 
 

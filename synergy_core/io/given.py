@@ -14,17 +14,14 @@ import contextlib
 from collections.abc import Iterator
 from contextvars import ContextVar
 
-UNITS = ("m", "cm", "mm", "in")
-UPS = ("y", "z")
-
 _GIVEN: ContextVar[tuple[tuple[str, str], ...]] = ContextVar("synergy_given_reading",
                                                              default=())
 
 
 @contextlib.contextmanager
 def reading_given(units: str | None = None, up: str | None = None) -> Iterator[None]:
-    """Within the block, readers take ``units`` (one of :data:`UNITS`) and ``up`` (one of
-    :data:`UPS`) instead of detecting them; None keeps the detection."""
+    """Within the block, readers take ``units`` (``"m"``, ``"cm"``, ``"mm"`` or ``"in"``)
+    and ``up`` (``"y"`` or ``"z"``) instead of detecting them; None keeps the detection."""
     given = {k: v for k, v in (("units", units), ("up", up)) if v is not None}
     token = _GIVEN.set(tuple({**dict(_GIVEN.get()), **given}.items()))
     try:
