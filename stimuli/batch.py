@@ -40,6 +40,8 @@ from synergy_core.errors import SynergyError
 MANIFEST = "manifest.csv"
 COLUMNS = ("path", "sha256", "frames", "fps", "duration_s", "seed", *FACTORS, "repetition",
            *BIOMOTION_FACTORS, "spec_sha256")  # fmt: skip
+#: Factors added after manifests were first written (older manifests lack their column).
+_LATER_FACTORS = ("occlusion",)
 #: Key of a worker's row naming its checked, not yet renamed file (not a manifest column).
 TEMPORARY = "temporary"
 #: Largest integration step of the online generator, seconds (frames are sub-stepped).
@@ -210,6 +212,9 @@ def read_manifest(out_dir: Path) -> pd.DataFrame:
     table = pd.read_csv(
         path, dtype={"path": str, "sha256": str, "viewpoint": str, "spec_sha256": str}
     )
+    for key in _LATER_FACTORS:  # a manifest from before the factor existed: its default
+        if key not in table.columns:
+            table.insert(list(COLUMNS).index(key), key, BIOMOTION_FACTORS[key])
     missing = [c for c in COLUMNS if c not in table.columns and c != "spec_sha256"]
     if missing:
         raise BatchError(f"{path}: not a stimulus manifest (no column {', '.join(missing)})")

@@ -12,6 +12,7 @@ and display (``stimuli.design``)::
     monitor = ["lab1.toml"]        # monitor description(s), relative to the design file
     dot_deg = [0.2, 0.4]           # dot diameter in degrees (0: render.dot_radius_px)
     markers = ["13", "15"]         # marker set: 13, 15 (Troje's) or "label,label,..."
+    occlusion = [false, true]      # dots hidden behind the walker's own body
 
 and ``[render]`` takes ``fourier_out = true`` (a ``.bml`` Fourier walker beside every
 cell's file). Each factor is a manifest column; a level other than the default
@@ -38,11 +39,12 @@ BIOMOTION_FACTORS: dict[str, object] = {
     "monitor": "none",
     "dot_deg": 0.0,
     "markers": "13",
+    "occlusion": False,
 }
-_POINTLIGHT_ONLY = ("lifetime", "mask", "dot_deg", "markers")
+_POINTLIGHT_ONLY = ("lifetime", "mask", "dot_deg", "markers", "occlusion")
 _SHORT = {"treadmill": "tread", "azimuth": "az", "lifetime": "life", "dots": "dots",
           "mask": "mask", "mask_dots": "maskdots", "monitor": "mon", "dot_deg": "deg",
-          "markers": "mk"}  # fmt: skip
+          "markers": "mk", "occlusion": "occl"}  # fmt: skip
 
 
 def _fail(path, key: str, problem: str):
@@ -63,6 +65,7 @@ def _ok(key: str, v) -> bool:
         "monitor": isinstance(v, str),
         "dot_deg": number and v >= 0,
         "markers": isinstance(v, str) and _marker_spec(v),
+        "occlusion": isinstance(v, bool),
     }[key]
 
 
@@ -156,6 +159,8 @@ def apply_cell(design, cell, figures, look, rig, out_file: Path):
         from synergy_core.body.markers import marker_labels
 
         changes["markers"] = marker_labels(cell.markers)
+    if cell.occlusion:
+        changes["occlusion"] = True
     if cell.dot_deg:
         from stimuli.monitor import load_monitor
 

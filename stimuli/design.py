@@ -106,6 +106,7 @@ class Cell:
     monitor: str = "none"
     dot_deg: float = 0.0
     markers: str = "13"
+    occlusion: bool = False
 
     def factors(self) -> dict:
         return ({f: getattr(self, f) for f in FACTORS} | {"repetition": self.repetition}

@@ -80,7 +80,7 @@ def test_manifest_has_a_row_per_file_and_every_factor(tmp_path):
         "path", "sha256", "frames", "fps", "duration_s", "seed",
         "source", "style", "speed", "scenario", "viewpoint", "display", "repetition",
         "treadmill", "azimuth", "lifetime", "dots", "mask", "mask_dots", "monitor", "dot_deg",
-        "markers", "spec_sha256",
+        "markers", "occlusion", "spec_sha256",
     ]  # fmt: skip
     assert sorted(manifest["path"]) == [f.name for f in _final_files(out)]
     assert manifest["seed"].nunique() == 8
