@@ -80,11 +80,18 @@ def occluded(
 
 
 def body_capsules(figures) -> tuple[np.ndarray, np.ndarray]:
-    """Bones (B, 2) and radii (B,) of the smooth body of ``figures``' rig."""
+    """Bones (B, 2) and radii (B,) of the smooth body of ``figures``' rig (its first
+    frame's first avatar as the rest posture)."""
+    return capsules(figures.parents, figures.names, figures.positions[0, 0])
+
+
+def capsules(parents, names, rest: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bones (B, 2) and radii (B,) of the smooth body of a rig, from joint positions
+    ``rest`` (J, 3), metres (``stimuli.skin.body_chains``)."""
     from stimuli.skin import body_chains
 
     bones, radii = [], []
-    for chain, r, _ in body_chains(figures.parents, figures.names, figures.positions[0, 0]):
+    for chain, r, _ in body_chains(parents, names, rest):
         for i in range(len(chain) - 1):
             bones.append((chain[i], chain[i + 1]))
             radii.append(0.5 * (r[i] + r[i + 1]))

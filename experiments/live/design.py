@@ -17,6 +17,9 @@ in brackets)::
     lifetime, dots  limited-lifetime dots: each lives this many refreshes (0: markers),
                   dots per walker [0, 8]
     mask, mask_dots  "none" | "scrambled" | "random" noise dots, how many ["none", 50]
+    condition     "upright" | "inverted" (mirrored about the walker's mean height)
+                  ["upright"]; point-light displays only (scrambling is offline only)
+    occlusion     hide dots behind the walker's own body [false]; point-light only
     treadmill     walk in place (the same as in_place; give one of them)
     azimuth       facing direction relative to the viewer, degrees (0 towards the
                   viewer, +90 walking to the right; instead of azimuth_deg)
@@ -59,6 +62,7 @@ DEFAULTS = {
     "parameter": "eta", "eta": 1.0, "noise_sd": 0.0, "scenario": None,
     "coupling_levels": {}, "interaction": [], "markers": "13", "lifetime": 0, "dots": 8,
     "mask": "none", "mask_dots": 50, "treadmill": None, "azimuth": None,
+    "condition": "upright", "occlusion": False,
 }  # fmt: skip
 MASK_KINDS = ("none", "scrambled", "random")
 INTERACTION_KEYS = {"key", "action", "avatar", "duration_s", "frequency_scale"}
@@ -142,7 +146,7 @@ def check(path: Path, table: dict, factors: dict) -> dict:
         except (TypeError, SynergyError) as err:
             _fail(path, where, str(err))
     t["interaction"] = interactions
-    _check_pointlight(path, table, t)
+    _check_pointlight(path, table, t, levels)
     return t
 
 
@@ -152,8 +156,10 @@ def _integer(path, key: str, value, least: int) -> int:
     return value
 
 
-def _check_pointlight(path, table: dict, t: dict) -> None:
-    """Check the point-light content keys; ``t["look"]``: the stimuli Look they make."""
+def _check_pointlight(path, table: dict, t: dict, displays: list) -> None:
+    """Check the point-light content keys; ``t["look"]``: the stimuli Look they make.
+
+    ``displays``: the display levels of the design's trials."""
     from stimuli.look import Look
     from synergy_core.body.markers import MarkerError, marker_labels
 
@@ -168,6 +174,16 @@ def _check_pointlight(path, table: dict, t: dict) -> None:
     mask_dots = _integer(path, "mask_dots", t["mask_dots"], 1)
     if t["mask"] not in MASK_KINDS:
         _fail(path, "mask", f"{t['mask']!r}: use one of {', '.join(MASK_KINDS)}")
+    from stimuli.framedots import LIVE_CONDITIONS
+
+    if t["condition"] not in LIVE_CONDITIONS:
+        _fail(path, "condition", f"{t['condition']!r}: use one of {', '.join(LIVE_CONDITIONS)} "
+              "(the scrambled conditions are offline only: synergy stimuli render)")  # fmt: skip
+    if not isinstance(t["occlusion"], bool):
+        _fail(path, "occlusion", f"must be true or false, got {t['occlusion']!r}")
+    for key, on in (("condition", t["condition"] != "upright"), ("occlusion", t["occlusion"])):
+        if on and "avatar" in displays:
+            _fail(path, key, "is point-light content; an avatar display cannot show it")
     if "treadmill" in table:
         if not isinstance(t["treadmill"], bool):
             _fail(path, "treadmill", f"must be true or false, got {t['treadmill']!r}")
@@ -180,7 +196,8 @@ def _check_pointlight(path, table: dict, t: dict) -> None:
         t["azimuth"] = _number(path, "azimuth", t["azimuth"])
     t["look"] = Look(antialias="none", markers=labels, lifetime_frames=lifetime or None,
                      n_dots=dots, mask=None if t["mask"] == "none" else t["mask"],
-                     mask_dots=mask_dots)  # fmt: skip
+                     mask_dots=mask_dots, condition=t["condition"],
+                     occlusion=t["occlusion"])  # fmt: skip
 
 
 def columns(live: dict) -> tuple[str, ...]:

@@ -37,6 +37,9 @@ def _now_ms() -> float:
 
 #: Largest elevation of the view, degrees (the camera must not look straight down).
 MAX_ELEVATION_DEG = 80.0
+#: Distance of a field's occlusion eye behind its camera, metres (lines of sight within
+#: about 0.1 degree of parallel across a 2 m walker).
+EYE_DISTANCE_M = 1000.0
 
 
 def pixels_per_degree(win) -> float:
@@ -88,6 +91,9 @@ class FieldView:
         )
         self.pose = look_at(centre + (radius + 2.0) * direction, centre)
         self.view = np.linalg.inv(self.pose)
+        #: A camera position for occlusion: far back along the view axis, so that lines of
+        #: sight are (nearly) parallel, as in this orthographic view.
+        self.eye = self.pose[:3, 3] + EYE_DISTANCE_M * self.pose[:3, 2]
         corners = np.array(np.meshgrid(*bounds.T)).reshape(3, -1).T
         cam = corners @ self.view[:3, :3].T + self.view[:3, 3]
         half = np.abs(cam[:, :2]).max(axis=0)  # metres right/up from the view axis
@@ -112,7 +118,8 @@ class PointLightDrawer:
     view : FieldView
     content : stimuli.framedots.FrameDots
         The dots of a frame: joint positions (N, J, 3) and content frame index -> world
-        dots (K, 3), the content of ``stimuli.render.point_light_dots``.
+        dots (K, 3), the content of ``stimuli.render.point_light_dots``; dots its
+        occlusion hides are drawn fully transparent.
     n_walkers : int
     dot_deg : float
         Dot diameter, degrees of visual angle.
@@ -130,6 +137,7 @@ class PointLightDrawer:
         if not dot_deg > 0:
             raise LiveError(f"dot size must be positive degrees, got {dot_deg}")
         self.view, self.content, self.frame_of = view, content, frame_of
+        self.hiding = False  # whether the last frame hid dots (their opacities are 0)
         self.dot_px = dot_deg * pixels_per_degree(win)
         n = content.n_dots(n_walkers)
         self.stim = visual.ElementArrayStim(
@@ -140,7 +148,13 @@ class PointLightDrawer:
     def draw(self, positions: np.ndarray) -> tuple[float, float]:
         """Draw the dots of joint positions (N, J, 3); (drawing, upload) times, ms."""
         t0 = _now_ms()
-        self.stim.xys = self.view.to_degrees(self.content.positions(positions, self.frame_of()))
+        xys = self.view.to_degrees(self.content.positions(positions, self.frame_of()))
+        hidden = np.isnan(xys[:, 0])  # dots the body hides (occlusion): transparent
+        if self.hiding or hidden.any():
+            self.stim.opacities = np.where(hidden, 0.0, 1.0)
+            xys = np.where(hidden[:, None], 0.0, xys)
+            self.hiding = bool(hidden.any())
+        self.stim.xys = xys
         self.stim.draw()
         return _now_ms() - t0, 0.0
 

@@ -224,11 +224,14 @@ class LiveStimulus(abc.ABC):
                 from stimuli.look import Look
 
                 look = self.look or Look()
-                if look.mask is not None and track is None:
+                previewed = (look.mask is not None or look.occlusion
+                             or look.condition == "inverted")  # fmt: skip
+                if previewed and track is None:
                     track = self._preview_track(int(np.ceil(self.duration_s / D)))
-                preview = None if look.mask is None else track[:, members]
+                preview = track[:, members] if previewed else None
                 content = FrameDots(self.synthesis.skeleton, look, int(getattr(self, "seed", 0)
-                                                                      or 0), preview, 1.0 / D)
+                                                                      or 0), preview, 1.0 / D,
+                                    eye=view.eye)  # fmt: skip
                 drawer = PointLightDrawer(win, view, content, len(members), self.dot_deg,
                                           frame_of=self.content_frame)  # fmt: skip
             else:
