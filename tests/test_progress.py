@@ -65,6 +65,16 @@ def test_contraction_json_stays_one_object_and_progress_goes_to_stderr(every_lin
     assert len(lines) >= 5  # lambda2, mu, the bound's bracket and Brent steps
 
 
+def test_contraction_refuses_what_would_not_fit_in_memory(monkeypatch, capsys):
+    from synergy_core import config
+
+    monkeypatch.setattr(config, "available_bytes", lambda: 2**30)  # 1 GiB free
+    assert main(["contraction", "--topology", "ring", "--n", "10000", "--k", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "a contraction analysis of 10000 avatars would need 4.47 GiB" in err
+    assert "1 GiB is available" in err
+
+
 def test_synthesize_shows_the_steps_of_both_runs(every_line, tmp_path, capsys):
     gait_model().save(tmp_path / "anechoic")
     out = tmp_path / "seq.bvh"

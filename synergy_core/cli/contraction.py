@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from synergy_core.cli.progress import Progress
-from synergy_core.config import option
+from synergy_core.config import fits_in_memory, option
 from synergy_core.dynamics.contraction import VDP_DEFAULTS, ContractionReport, analyse
 from synergy_core.dynamics.coupling import TOPOLOGIES, CouplingError
 
@@ -36,6 +36,9 @@ def _load_adjacency(path: str) -> np.ndarray:
 
 #: Largest graph analysed: the dense eigen-analysis needs about 3 n^2 doubles (2.4 GB).
 MAX_N = 10000
+#: n x n double matrices alive at once in an analysis (adjacency, Laplacian and its
+#: symmetric part, projection basis, the projected matrix and the eigensolver's copy).
+DENSE_COPIES = 6
 
 
 def format_report(report: ContractionReport) -> str:
@@ -68,6 +71,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.oscillator == "vdp":
         params = {"zeta": args.zeta, "a": args.a, "omega0": args.omega0}
     n = len(topology) if args.topology is None else args.n
+    fits_in_memory(DENSE_COPIES * 8.0 * n * n, f"a contraction analysis of {n} avatars")
     solves = Progress(f"eigenvalue problems of {n} x {n} (an estimated total)")
     report = analyse(topology, args.n, args.k, args.alpha, args.oscillator, params,
                      progress=solves)  # fmt: skip
