@@ -278,9 +278,10 @@ class ContractionReport:
             )
 
 
-#: Eigenvalue problems an analysis usually solves (lambda2, mu, the bound's bracket and
-#: Brent iterations: 9 to 34 measured on the named graphs); the progress estimate's total.
-USUAL_SOLVES = 24
+#: Eigenvalue problems an analysis solves at most as measured (lambda2, mu, the bound's
+#: bracket and Brent iterations: 9 to 34 on the named graphs, 34 for rings of 600 to
+#: 1500); the progress estimate's total, so that the time left is rarely under-estimated.
+USUAL_SOLVES = 34
 
 
 def _counter(progress: Callable[[int, int], None] | None) -> Callable[[], None]:
