@@ -7,6 +7,7 @@ import pytest
 
 from synergy_core import crowd as sc
 from synergy_core.cli import main
+from synergy_core.crowd.scenario import FOLLOW_TOLERANCE_M
 from synergy_core.errors import ConfigError
 
 MINIMAL = """
@@ -165,10 +166,19 @@ def test_father_son_following_converges_only_for_positive_gain(tmp_path, m, conv
 
 def test_soldiers_fall_into_formation_and_lock_step():
     s = sc.load("soldiers")
-    crowd, _, result = sc.run(s, duration_s=25.0)
+    crowd, _, result = sc.run(s)
     assert result["synchronized"] and result["contraction_bound_holds"]
-    assert np.max(np.abs(result["following_gap_m"])) < 0.5  # everyone near its slot
-    assert result["min_distance_m"] >= 0.5
+    assert s.expect["following_converges"] and result["agrees"]["following_converges"]
+    # everyone in its slot, within the scenario's tolerance, and staying there: the gap
+    # averaged over each gait cycle of the last 10 s (not only the final cycle; with the
+    # prediction between formation neighbours on, -0.22..0.44 m)
+    assert np.max(np.abs(result["following_gap_m"])) < FOLLOW_TOLERANCE_M
+    steps = int(round(float(np.max(crowd.period_s)) / crowd.dt))
+    gaps = np.asarray(crowd.gap_history)[-int(10.0 / crowd.dt):]
+    kernel = np.ones(steps) / steps
+    cycle = np.stack([np.convolve(g, kernel, mode="valid") for g in gaps.T], axis=1)
+    assert np.max(np.abs(cycle)) < FOLLOW_TOLERANCE_M
+    assert result["min_distance_m"] >= s.expect["min_distance_m"]
 
 
 def test_couples_adjacency_links_partners_and_neighbouring_couples():
@@ -186,13 +196,11 @@ def test_folk_dance_partners_fall_out_of_step_outside_and_resync_at_the_entrance
     assert result["partner_resynced_fraction"] >= 0.9
     assert result["partner_resync_s_median"] < 3.0
     assert result["contraction_bound_holds"] and result["agrees"]["partners_resync"]
-    # Not reproduced, and reported as such: the scenario expects 0.5 m between roots, two
-    # walkers of one side come 0.47 m close outside the corridor at 48.5 s (README crowd
-    # table, docs/figures/folk-dance-distance.png). If a change makes the scenario meet
-    # its expectation this fails, and the README's row changes with it.
-    assert s.expect["min_distance_m"] == 0.5
-    assert result["agrees"]["min_distance_m"] is False
-    assert 0.45 < result["min_distance_m"] < s.expect["min_distance_m"]
+    # 0.5 m between roots, with the navigation's body radius covering the root's swing
+    # within a step (0.3 m in the file; with 0.25 m: 0.46 m). Seed 2 of the file still
+    # misses (README crowd table).
+    assert s.navigation.body_radius_m == 0.3
+    assert result["min_distance_m"] >= s.expect["min_distance_m"] == 0.5
     inside = crowd.zone.inside(crowd.positions)
     graph = crowd.zone.graph(inside)
     outside = np.flatnonzero(~inside)
@@ -271,3 +279,34 @@ def test_simulate_list_and_missing_output(capsys):
     assert main(["simulate", "--list"]) == 0
     assert "columns-50" in capsys.readouterr().out
     assert main(["simulate", "thesis-1-all-to-all-fulfils"]) == 2
+
+
+def test_thesis_examples_are_defined_once_by_their_scenario_files(tmp_path):
+    """``synergy convergence --thesis-examples`` and ``synergy simulate`` read one definition
+    of each thesis example, its scenario file: the phase example is the crowd's coupling."""
+    from synergy_core.crowd.phase_example import (
+        EXAMPLE_SCENARIOS,
+        phase_example,
+        thesis_crowd_examples,
+    )
+    from synergy_core.dynamics import thesis_examples as measured
+
+    assert not hasattr(measured, "THESIS_EXAMPLES")  # no second table of gains
+    shipped = sorted(n for n in sc.available() if n.startswith("thesis-"))
+    assert sorted(EXAMPLE_SCENARIOS.values()) == shipped
+    examples = thesis_crowd_examples()
+    assert [ex.name for ex in examples] == [str(i) for i in range(1, 9)]
+    for ex, name in zip(examples, EXAMPLE_SCENARIOS.values(), strict=True):
+        s = sc.load(name)
+        graph = s.coupling["graph"]
+        assert (ex.topology, ex.k, ex.n) == (s.coupling["name"], graph.k, graph.n)
+        assert ex.leader is (s.coupling["leader"] is not None)
+        assert ex.alpha == (graph.alpha if ex.leader else 0.0)
+        lap = measured._example_graph(ex).laplacian_
+        lap = lap[1:, 1:] if ex.leader and ex.alpha == 0 else lap
+        assert np.array_equal(lap, graph.laplacian_)
+        assert len(ex.perturbations) == len(s.perturbations)
+    # an edit of a scenario file is what the measurement sees
+    text = sc.resolve(EXAMPLE_SCENARIOS["1"]).read_text().replace("k = 0.334", "k = 0.5")
+    edited = phase_example(sc.load(write(tmp_path, text)), "1")
+    assert edited.k == 0.5 and examples[0].k == 0.334
