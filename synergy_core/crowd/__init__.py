@@ -12,7 +12,7 @@
   shipped files in ``scenarios/``), :mod:`~synergy_core.crowd.build`,
   :mod:`~synergy_core.crowd.metrics`, :mod:`~synergy_core.crowd.runs`;
   :mod:`~synergy_core.crowd.phase_example`: a coupled scenario as a phase-only thesis example
-  (example 8 is defined by its scenario file alone).
+  (examples 1-8 are defined by their scenario files alone).
 
 The scenario workflow is importable from here: ``load``, ``build``, ``run``, ``metrics``,
 ``save``.

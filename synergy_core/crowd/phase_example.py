@@ -3,17 +3,28 @@
 The scenario file is the one definition of a thesis crowd example: the crowd runs it
 with bodies (``synergy simulate``), and ``synergy convergence --thesis-examples``
 measures its phase dynamics alone from the same file through :func:`phase_example`.
-Example 8 (leader, perturbations) lives only in ``scenarios/thesis-8-leader-perturbed.toml``.
+Examples 1-8 live only in ``scenarios/thesis-N-*.toml`` (:data:`EXAMPLE_SCENARIOS`).
 """
 
 from __future__ import annotations
 
 from synergy_core.crowd.scenario import Scenario, load
-from synergy_core.dynamics.thesis_examples import THESIS_EXAMPLES, ThesisExample
+from synergy_core.dynamics.thesis_examples import ThesisExample
 from synergy_core.errors import ConfigError
 
-#: The scenario that defines thesis example 8.
-EXAMPLE_8 = "thesis-8-leader-perturbed"
+#: The scenario file that defines each thesis crowd example (6.1.1-6.1.3), by label.
+EXAMPLE_SCENARIOS = {
+    "1": "thesis-1-all-to-all-fulfils",
+    "2": "thesis-2-all-to-all-violates",
+    "3": "thesis-3-all-to-all-negative",
+    "4": "thesis-4-chain-fulfils",
+    "5": "thesis-5-chain-violates",
+    "6": "thesis-6-leader-uncoupled",
+    "7": "thesis-7-leader-fulfils",
+    "8": "thesis-8-leader-perturbed",
+}
+#: The scenario that defines thesis example 8 (leader, perturbations).
+EXAMPLE_8 = EXAMPLE_SCENARIOS["8"]
 
 
 def phase_example(scenario: Scenario | str, name: str) -> ThesisExample:
@@ -66,5 +77,5 @@ def phase_example(scenario: Scenario | str, name: str) -> ThesisExample:
 
 
 def thesis_crowd_examples() -> tuple[ThesisExample, ...]:
-    """Examples 1-7 of :mod:`synergy_core.dynamics.thesis_examples` and 8 from its scenario."""
-    return (*THESIS_EXAMPLES, phase_example(EXAMPLE_8, "8"))
+    """Thesis examples 1-8, each read from its scenario file (:data:`EXAMPLE_SCENARIOS`)."""
+    return tuple(phase_example(scenario, name) for name, scenario in EXAMPLE_SCENARIOS.items())

@@ -9,6 +9,6 @@
 - :mod:`~synergy_core.dynamics.contraction`: the partial-contraction bound (section 6);
 - :mod:`~synergy_core.dynamics.convergence`: angular dispersion and measured rates;
 - :mod:`~synergy_core.dynamics.sweep`: rates and slopes over topologies, N and k (figure 6.11);
-- :mod:`~synergy_core.dynamics.thesis_examples`: the thesis's examples 1-7 as graphs (8 is read
-  from its scenario file by :mod:`synergy_core.crowd.phase_example`).
+- :mod:`~synergy_core.dynamics.thesis_examples`: the thesis's examples as graphs, measured (each
+  is read from its scenario file by :mod:`synergy_core.crowd.phase_example`).
 """

@@ -1,7 +1,9 @@
 """The thesis's crowd examples (6.1.1-6.1.3) as coupling graphs, measured.
 
-Examples 1-7 are listed here; example 8 comes from its scenario file
-(:mod:`synergy_core.crowd.phase_example`) and is measured by the same :func:`thesis_examples`.
+The examples are defined once, by the shipped scenario files ``thesis-1-...`` to
+``thesis-8-...``; :func:`synergy_core.crowd.phase_example.thesis_crowd_examples` reads
+them into :class:`ThesisExample` (dynamics does not import crowd) and
+:func:`thesis_examples` measures their phase dynamics.
 """
 
 from __future__ import annotations
@@ -43,20 +45,6 @@ class ThesisExample:
     perturbations: tuple[tuple[float, float, int, float], ...] = ()
 
 
-#: Examples 1-7 of the thesis. Example 8 (leader, perturbations) is defined once, by its
-#: scenario file; :func:`synergy_core.crowd.phase_example.phase_example` reads it into a
-#: :class:`ThesisExample` (dynamics does not import crowd).
-THESIS_EXAMPLES = (
-    ThesisExample("1", "all-to-all", 3, 0.334),
-    ThesisExample("2", "all-to-all", 3, 0.111),
-    ThesisExample("3", "all-to-all", 3, -2.0),
-    ThesisExample("4", "chain", 3, 1.0),
-    ThesisExample("5", "chain", 3, 0.333),
-    ThesisExample("6", "all-to-all", 4, 0.01, 0.0, leader=True),
-    ThesisExample("7", "all-to-all", 4, 0.01, 1.0, leader=True),
-)
-
-
 def _example_graph(ex: ThesisExample) -> CouplingGraph:
     """The coupling of an example; an uncoupled leader is an isolated node 0."""
     a = adjacency(ex.topology, ex.n)
@@ -66,7 +54,7 @@ def _example_graph(ex: ThesisExample) -> CouplingGraph:
 
 
 def thesis_examples(
-    examples: Sequence[ThesisExample] = THESIS_EXAMPLES,
+    examples: Sequence[ThesisExample],
     n_sims: int = 100,
     duration_s: float = 40.0,
     threshold: float = SYNC_R,
