@@ -1,4 +1,6 @@
-"""Figures of the shipped scenarios whose synthesised-body run misses an expectation.
+"""Figures of the two shipped scenarios that missed an expectation with synthesised bodies
+until their navigation was fixed (soldiers: no collision prediction between formation
+neighbours; folk dance: a body radius covering the root's swing within a step).
 
 Run from the repository root (about 30 s on one core)::
 
