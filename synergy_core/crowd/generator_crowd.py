@@ -41,7 +41,10 @@ class GeneratorCrowd(Crowd):
     pacemaker's frequency (``set_speed``); the navigation's speed control (lanes,
     arrival) and stride following scale the strides of the foot planting
     (:attr:`BallisticFootPlanter.stride`), not the cadence. The heading and position
-    the navigation sees are the generator's foot-planted ones.
+    the navigation sees are the generator's foot-planted ones. A group's style change
+    near another group (``near_style``, 5.6) is a gait transition of
+    :attr:`STYLE_CHANGE_S` with hysteresis (:meth:`_style_weights`); an avatar off the
+    straight walk turns by pivoting alone.
 
     Parameters
     ----------
