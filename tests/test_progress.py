@@ -91,7 +91,7 @@ def test_synthesize_refuses_what_would_not_fit_in_memory(tmp_path, capsys):
                  "--fps", "1000", "--out", str(tmp_path / "s.bvh")])  # fmt: skip
     err = capsys.readouterr().err
     assert code == 2
-    assert re.search(r"--seconds 86400 at --fps 1000 \(8.64e\+07 steps\) would need [\d.]+ GiB",
+    assert re.search(r"--seconds 86400 at --fps 1000 \(8.64e\+07 steps\) would need [\d.e+]+ GiB",
                      err)  # fmt: skip
     assert sorted(p.name for p in tmp_path.iterdir()) == ["anechoic.json", "anechoic.npz"]
 

@@ -73,6 +73,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 #: Bytes of one small NumPy array and its list slot in a recording (object overhead).
 _ARRAY_BYTES = 120
+#: Peak memory over the recordings kept: the stacked copies, joint positions, the BVH
+#: and CSV text (measured: a 300 s walk at 120 Hz peaked 573 MB above a 10 s one, 3.2
+#: times the recordings' estimate).
+_PEAK_FACTOR = 3.5
 
 
 def check_memory(model, seconds: float, fps: float) -> None:
@@ -81,12 +85,12 @@ def check_memory(model, seconds: float, fps: float) -> None:
     The run at dt and the one at dt / 2 (:func:`~synergy_core.synthesis.sequences.continuity`)
     keep every step: time, D angles, root, heading, 3 numbers per source (scaled state
     and phase), six small arrays; the exported motion adds a rotation matrix and a
-    position per joint and frame.
+    position per joint and frame; the peak is :data:`_PEAK_FACTOR` times that.
     """
     steps = seconds * fps
     per_step = 8 * (5 + len(model.dof_labels) + 3 * len(model.sources)) + 6 * _ARRAY_BYTES
     per_frame = 8 * 12 * model.skeleton.n_joints
-    fits_in_memory(3 * steps * per_step + steps * per_frame,
+    fits_in_memory(_PEAK_FACTOR * (3 * steps * per_step + steps * per_frame),
                    f"--seconds {seconds:g} at --fps {fps:g} ({steps:.3g} steps)")  # fmt: skip
 
 
