@@ -26,7 +26,7 @@ import numpy as np
 from stimuli.lifetime import LimitedLifetime
 from stimuli.look import Look
 from stimuli.masks import Mask
-from stimuli.pointlight import PointLightError
+from stimuli.pointlight import PointLightError, invert_about
 
 #: Point-light conditions shown live (the scrambled ones are drawn over the whole clip).
 LIVE_CONDITIONS = ("upright", "inverted")
@@ -105,8 +105,7 @@ class FrameDots:
         """
         markers = self.selection.positions(joints)
         if self.mid is not None:
-            markers = markers.copy()
-            markers[..., 1] = 2.0 * self.mid[:, None] - markers[..., 1]
+            markers = invert_about(markers, self.mid)
         if self.lifetime is not None:
             markers = self.lifetime.positions(markers[None], self.selection.labels,
                                               np.array([frame]))[0]  # fmt: skip
@@ -114,6 +113,8 @@ class FrameDots:
             from stimuli.occlusion import occluded
 
             bones, radii, eye = self.body
+            if self.mid is not None:  # the body stands on its head with its dots
+                joints = invert_about(joints, self.mid)
             hide = occluded(markers[None], joints[None], self.selection.joints, bones, radii,
                             eye)[0]  # fmt: skip
             markers = np.where(hide[..., None], np.nan, markers)

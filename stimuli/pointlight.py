@@ -45,9 +45,14 @@ def invert(markers: np.ndarray) -> np.ndarray:
     -------
     ndarray, shape (F, N, M, 3)
     """
-    out = markers.copy()
-    mid = markers[..., 1].mean(axis=(0, 2), keepdims=True)
-    out[..., 1] = 2.0 * mid - markers[..., 1]
+    return invert_about(markers, markers[..., 1].mean(axis=(0, 2)))
+
+
+def invert_about(points: np.ndarray, mid: np.ndarray) -> np.ndarray:
+    """Points (..., N, P, 3) of N walkers mirrored top to bottom about heights ``mid``
+    (N,), metres (the dots of :func:`invert`, or the joints of the body that hides them)."""
+    out = points.copy()
+    out[..., 1] = 2.0 * mid[:, None] - points[..., 1]
     return out
 
 

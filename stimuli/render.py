@@ -26,7 +26,7 @@ from stimuli.figures import Figures
 from stimuli.lifetime import LimitedLifetime
 from stimuli.look import BODIES, GROUNDS, LIGHT_DIRECTION, MODES, PALETTE, Look, RenderError
 from stimuli.masks import Mask
-from stimuli.pointlight import apply_condition, draw_dots, invert
+from stimuli.pointlight import apply_condition, draw_dots, invert, invert_about
 from stimuli.puppet import Puppet
 from stimuli.scene import Layout, ground_mesh, layout_mesh
 from stimuli.skin import SkinError, SmoothBody
@@ -361,6 +361,8 @@ def point_light_dots(
             on = point_light_selection(figures.skeleton(), look.markers).joints
             bones, radii = body_capsules(figures)
             joints = figures.positions[frames]
+            if look.condition == "inverted":  # the body stands on its head with its dots
+                joints = invert_about(joints, raw[..., 1].mean(axis=(0, 2)))
             hide = occluded(dots, joints, on, bones, radii, eyes)
             dots = np.where(hide[..., None], np.nan, dots)
     else:

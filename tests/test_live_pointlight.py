@@ -48,6 +48,18 @@ def test_live_inverted_and_occluded_dots_are_the_offline_dots(walk):
     np.testing.assert_allclose(live, offline, atol=1e-12)
     hidden = np.isnan(live[..., 0])
     assert 0.2 < hidden.any(axis=1).mean() and hidden.sum(axis=1).max() <= 6
+    # upside down, the body that hides the dots stands on its head with them: the same
+    # dots are hidden (mirrored dots, body and eye height alike give the same sight lines
+    # up to the eye's height above the walker's middle)
+    both = Look(mode="pointlight", condition="inverted", occlusion=True)
+    mid = upright[..., 1].mean()
+    level = np.array([centre[0], mid, centre[2] + 3.0])  # an eye at the mirror's height
+    live = _frame_by_frame(walk, both, level)
+    offline = point_light_dots(walk, both, seed=1, eyes=np.tile(level, (walk.n_frames, 1)))
+    np.testing.assert_allclose(live, offline, atol=1e-12)
+    upright_hidden = np.isnan(point_light_dots(walk, occluding, seed=1,
+                                               eyes=np.tile(level, (walk.n_frames, 1))))
+    np.testing.assert_array_equal(np.isnan(live), upright_hidden)
 
 
 def test_scrambled_conditions_stay_offline_and_occlusion_needs_an_eye(walk):
