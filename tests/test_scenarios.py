@@ -197,9 +197,9 @@ def test_folk_dance_partners_fall_out_of_step_outside_and_resync_at_the_entrance
     assert result["partner_resync_s_median"] < 3.0
     assert result["contraction_bound_holds"] and result["agrees"]["partners_resync"]
     # 0.5 m between roots, with the navigation's body radius covering the root's swing
-    # within a step (0.3 m in the file; with 0.25 m: 0.46 m). Seed 2 of the file still
+    # within a step (0.31 m in the file; with 0.25 m: 0.46 m). Seed 2 of the file still
     # misses (README crowd table).
-    assert s.navigation.body_radius_m == 0.3
+    assert s.navigation.body_radius_m == 0.31
     assert result["min_distance_m"] >= s.expect["min_distance_m"] == 0.5
     inside = crowd.zone.inside(crowd.positions)
     graph = crowd.zone.graph(inside)
@@ -310,3 +310,29 @@ def test_thesis_examples_are_defined_once_by_their_scenario_files(tmp_path):
     text = sc.resolve(EXAMPLE_SCENARIOS["1"]).read_text().replace("k = 0.334", "k = 0.5")
     edited = phase_example(sc.load(write(tmp_path, text)), "1")
     assert edited.k == 0.5 and examples[0].k == 0.334
+
+
+def test_navigation_body_radius_covers_the_synthesised_roots_swing():
+    """Scenarios that expect a distance between synthesised walkers give the navigation a
+    body radius of the body (0.25 m) plus the root's swing about its cycle-mean path within
+    a step, which the navigation, filtered over a gait cycle, does not follow."""
+    from synergy_core.crowd.build import crowd_mapping, synergy_model
+    from synergy_core.synthesis.generator import OnlineGenerator
+
+    model = synergy_model("quick")
+    dt = 1 / 60
+    gen = OnlineGenerator(model, 1, "straight", dt, mapping=crowd_mapping(model))
+    path = []
+    for _ in range(int(12.0 / dt)):
+        gen.step()
+        path.append(gen.planter.translation[0, [0, 2]].copy())
+    path = np.asarray(path)[int(2.0 / dt):]  # after the start
+    steps = int(round(float(model.period_s[model.style_index("straight")]) / dt))
+    kernel = np.ones(steps) / steps
+    mean = np.stack([np.convolve(path[:, c], kernel, mode="valid") for c in (0, 1)], axis=1)
+    swing = np.linalg.norm(path[steps // 2 : steps // 2 + len(mean)] - mean, axis=1).max()
+    assert 0.01 < swing  # the root does swing within a step
+    for name in sc.available():
+        s = sc.load(name)
+        if s.expect.get("min_distance_m") is not None and s.body.startswith("generator:"):
+            assert s.navigation.body_radius_m >= 0.25 + swing, name
