@@ -22,7 +22,8 @@ brackets):
   ``goal_distance_m`` | "offset" with ``goal_offset`` | "explicit" with ``goals``];
   ``goal_velocity`` [0, 0] m/s (moving goals); ``waypoints`` (a cyclic path);
   ``near_style``, ``near_distance_m`` [4], ``near_gamma`` [2] (style change near
-  avatars of other groups, 5.6).
+  avatars of other groups, 5.6; with a generator body a gait transition,
+  :class:`~synergy_core.crowd.generator_crowd.GeneratorCrowd`).
 * ``[coupling]``: ``topology`` (all-to-all, chain, ring, star) or ``adjacency``,
   ``k``, ``alpha`` [0], ``leader`` (avatar) or ``drive_period_s`` (a beat),
   ``members`` [all but the leader], ``schedule`` [[t_on, t_off], ...].
