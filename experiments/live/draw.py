@@ -159,7 +159,10 @@ class PointLightDrawer:
         return _now_ms() - t0, 0.0
 
     def close(self) -> None:
-        """Nothing to release (PsychoPy owns the stimulus)."""
+        """Drop the dots' stimulus while its window is open: PsychoPy frees its GL
+        textures when the stimulus is collected, which after the window has closed
+        fails ("No GL context")."""
+        self.stim = None
 
 
 def _field_pixels(win, view: FieldView) -> tuple[int, int, int, int]:
