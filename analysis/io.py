@@ -1,7 +1,7 @@
 """Readers: session files (BIDS behavioural TSV + JSON sidecar) into one tidy table.
 
-The layout and columns are fixed by the sessions' output contract
-(``/work/issues/CONTRACTS.md``)::
+The layout and columns are fixed by the sessions' output contract (the sessions
+section of README.md; :mod:`experiments.bids` writes them)::
 
     DIR/sub-ID/ses-N/beh/sub-ID_ses-N_task-TASK_beh.tsv   (+ .json sidecar)
     DIR/sub-ID/ses-N/beh/sub-ID_ses-N_task-TASK_frames.tsv
