@@ -56,7 +56,10 @@ def _crowd(n: int, body: str):
     from synergy_core.synthesis.generator import OnlineGenerator
 
     model = load_model(None)
-    mapping = SynergyMapping(zeta_ratio=GeneratorCrowd.ZETA_RATIO)
+    if hasattr(GeneratorCrowd, "ZETA_RATIO"):  # the tree before: a crowd-specific damping
+        mapping = SynergyMapping(zeta_ratio=GeneratorCrowd.ZETA_RATIO)
+    else:
+        mapping = SynergyMapping()
     gen = OnlineGenerator(model, n, "straight", 1 / 60,
                           mapping=mapping.fit(model.sources, model.periodic),
                           phase=phase0 / (2 * np.pi), positions=pos, headings=headings)  # fmt: skip

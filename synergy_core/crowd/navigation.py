@@ -294,9 +294,8 @@ class Pairs:
 
     def within(self, radius: float) -> Pairs:
         """The pairs closer than ``radius`` metres."""
-        d = self.positions[self.b] - self.positions[self.a]
-        k = np.einsum("pa,pa->p", d, d) <= radius * radius
-        return Pairs(self.positions, self.a[k], self.b[k])
+        a, b = _kernels().pairs_within(self.positions, self.a, self.b, float(radius))
+        return Pairs(self.positions, a, b)
 
 
 def neighbour_pairs(positions: np.ndarray, radius: float) -> Pairs:

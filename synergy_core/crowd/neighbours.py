@@ -52,9 +52,8 @@ class NeighbourList:
         if self._stale(positions):
             found = neighbour_pairs(positions, self.radius + self.skin)
             self._at, self._a, self._b = positions.copy(), found.a, found.b
-            d = positions[found.b] - positions[found.a]
-            k = np.einsum("pa,pa->p", d, d) <= (self.close_radius + self.skin) ** 2
-            self._ca, self._cb = found.a[k], found.b[k]
+            close = found.within(self.close_radius + self.skin)
+            self._ca, self._cb = close.a, close.b
             self.searches += 1
         close = Pairs(positions, self._ca, self._cb, cut=self.close_radius)
         return Pairs(positions, self._a, self._b, cut=self.radius, close=(self.close_radius, close))

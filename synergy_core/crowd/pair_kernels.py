@@ -1,8 +1,9 @@
 """Compiled pair work of the navigation dynamics (numba; DESIGN.md 5, eqs. 5.9-5.11).
 
 The neighbour search and the repellers of every unordered pair of avatars within
-the cut-off, in one pass each, without the temporary arrays per pair that the
-array form needs. :mod:`synergy_core.crowd.navigation` holds the definitions;
+the cut-off, in one pass each over blocks of pairs, without the temporary arrays per
+pair that the array form needs; the repellers' transcendental functions are numpy's
+vectorised ones. :mod:`synergy_core.crowd.navigation` holds the definitions;
 ``tests/test_navigation_kernels.py`` checks these kernels against them.
 """
 
@@ -67,6 +68,18 @@ def unordered_pairs(pos: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndar
 
 
 @nb.njit(cache=True)
+def pairs_within(pos: np.ndarray, a: np.ndarray, b: np.ndarray, radius: float):
+    """The pairs (a, b) whose points (N, 2) are at most ``radius`` apart, in order."""
+    keep = np.empty(a.shape[0], np.bool_)
+    r2 = radius * radius
+    for e in range(a.shape[0]):
+        dx = pos[b[e], 0] - pos[a[e], 0]
+        dz = pos[b[e], 1] - pos[a[e], 1]
+        keep[e] = dx * dx + dz * dz <= r2
+    return a[keep], b[keep]
+
+
+@nb.njit(cache=True)
 def nearest_pair_distance(pos: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     """Smallest distance between the points of the pairs (a, b), ``inf`` without pairs."""
     best = np.inf
@@ -77,62 +90,63 @@ def nearest_pair_distance(pos: np.ndarray, a: np.ndarray, b: np.ndarray) -> floa
     return np.sqrt(best)
 
 
+#: Pairs per block of :func:`heading_terms`: the block's obstacle arrays (at most two
+#: per pair, six arrays) stay in the core's cache between the compiled pass and numpy's.
+BLOCK = 16384
+
+
 @nb.njit(cache=True, inline="always")
-def _repeller(cos_psi, sin_psi, vx, vz, inv_norm, inv_2w2, distance_term):
-    """Eq. 5.9 for an obstacle in floor direction (vx, vz), ``inv_norm = 1 / |(vx, vz)|``.
+def _ahead(slot, step, t, cos_psi, sin_psi, vx, vz, inv_norm, half, d2, out):
+    """Record eq. 5.9's repeller of avatar ``t`` for an obstacle in floor direction
+    (vx, vz), ``inv_norm = 1 / |(vx, vz)|``, if it is ahead; the next free slot.
 
     ``psi = phi - pass_bias``; the offset ``delta = wrap(bearing + pass_bias - phi)``
-    has ``cos(delta) = (vx cos psi - vz sin psi) / norm`` and ``sin(delta) = -(vz cos
-    psi + vx sin psi) / norm``, so the cut at ``|delta| >= pi / 2`` is ``cos(delta) <=
-    0`` and delta itself is ``atan(sin / cos)``. ``inv_2w2 = 1 / (2 w^2)`` for the
-    angular width w, ``distance_term = d^2 / (2 s_d^2)``.
+    has ``cos(delta) = c / norm``, ``c = vx cos psi - vz sin psi``, and ``sin(delta) =
+    s / norm``, ``s = -(vz cos psi + vx sin psi)``: the cut at ``|delta| >= pi / 2`` is
+    ``c <= 0``, and otherwise ``delta = atan(s / c)``. ``out`` holds, per obstacle, the
+    avatar, ``s / c``, the amplitude ``-s / norm``, the sine of the angular half-width
+    (``half``) and the squared distance ``d2``.
     """
     c = vx * cos_psi - vz * sin_psi
     if c <= 0.0:
-        return 0.0
+        return slot
     s = -vz * cos_psi - vx * sin_psi
-    delta = np.arctan(s / c)
-    return -(s * inv_norm) * np.exp(-(delta * delta) * inv_2w2 - distance_term)
+    who, ratio, amp, width, dist2 = out
+    who[slot] = t
+    ratio[slot] = s / c
+    amp[slot] = -s * inv_norm
+    width[slot] = half
+    dist2[slot] = d2
+    return slot + step
 
 
 @nb.njit(cache=True)
-def heading_terms(
-    phi, pos, vel, a, b, sigma_phi, sigma_d, avoid_range, predict_range, pass_bias,
-    body_radius, avoid, predict,
-):
-    """Sums over neighbours of h_avoid (5.9) and h_pcoll (5.11) per avatar, both (N,).
+def obstacles(cos_psi, sin_psi, pos, vel, a, b, e0, e1, avoid_range, predict_range,
+              body_radius, avoid, predict, out):  # fmt: skip
+    """The repellers ahead of the pairs ``e0 <= e < e1``: those of h_avoid (5.9, pairs
+    within ``avoid_range``) from slot 0 up, those of h_pcoll (5.11, approaching pairs
+    whose closest approach misses by at most ``predict_range``) from the last slot down.
 
-    Same definitions as :func:`~synergy_core.crowd.navigation.avoid_avatars` and
-    :func:`~synergy_core.crowd.navigation.predict_collisions`; ``avoid`` and
-    ``predict`` switch the two terms on. Pairs farther apart than ``predict_range``
-    (a neighbour list's spare pairs) are skipped. Distances are compared squared, so
-    square roots and divisions are taken only where a term needs them.
+    Returns the number of h_avoid slots and the first h_pcoll slot. Pairs farther
+    apart than ``predict_range`` (a neighbour list's spare pairs) are skipped.
     """
-    n = phi.shape[0]
-    h_avoid = np.zeros(n)
-    h_pred = np.zeros(n)
-    cos_psi = np.cos(phi - pass_bias)
-    sin_psi = np.sin(phi - pass_bias)
-    inv = 1.0 / (2.0 * sigma_d * sigma_d)
-    inv_2w2_pred = 1.0 / (2.0 * sigma_phi * sigma_phi)
     avoid2 = avoid_range * avoid_range
     predict2 = predict_range * predict_range
-    for e in range(a.shape[0]):
+    na = 0
+    np_ = out[0].shape[0] - 1
+    for e in range(e0, e1):
         i, j = a[e], b[e]
         dx = pos[j, 0] - pos[i, 0]
         dz = pos[j, 1] - pos[i, 1]
         d2 = dx * dx + dz * dz
-        if d2 > predict2:  # a neighbour list's pair beyond the cut-off
+        if d2 > predict2:
             continue
         if avoid and d2 <= avoid2:
-            dist = np.sqrt(d2)
-            # angular half-width of two body radii at this distance, added to s_phi
-            w = sigma_phi + np.arcsin(min(max(2.0 * body_radius / max(dist, 1e-9), 0.0), 1.0))
-            inv_2w2 = 1.0 / (2.0 * w * w)
-            term = d2 * inv
-            inv_d = 1.0 / dist
-            h_avoid[i] += _repeller(cos_psi[i], sin_psi[i], dx, dz, inv_d, inv_2w2, term)
-            h_avoid[j] += _repeller(cos_psi[j], sin_psi[j], -dx, -dz, inv_d, inv_2w2, term)
+            inv_d = 1.0 / np.sqrt(d2)
+            # sine of the angular half-width of two body radii at this distance
+            half = min(max(2.0 * body_radius * inv_d, 0.0), 1.0)
+            na = _ahead(na, 1, i, cos_psi[i], sin_psi[i], dx, dz, inv_d, half, d2, out)
+            na = _ahead(na, 1, j, cos_psi[j], sin_psi[j], -dx, -dz, inv_d, half, d2, out)
         if not predict:
             continue
         vx = vel[j, 0] - vel[i, 0]
@@ -145,15 +159,75 @@ def heading_terms(
             mz = dz + vz * tau
             miss2 = mx * mx + mz * mz
             if miss2 <= predict2:
-                term = miss2 * inv
-                ax = dx + vel[j, 0] * tau
+                ax = dx + vel[j, 0] * tau  # j's predicted position, seen from i now
                 az = dz + vel[j, 1] * tau
                 inv_n = 1.0 / np.sqrt(ax * ax + az * az)
-                h_pred[i] += _repeller(cos_psi[i], sin_psi[i], ax, az, inv_n, inv_2w2_pred, term)
-                bx = vel[i, 0] * tau - dx
+                np_ = _ahead(np_, -1, i, cos_psi[i], sin_psi[i], ax, az, inv_n, 0.0, miss2, out)
+                bx = vel[i, 0] * tau - dx  # i's predicted position, seen from j now
                 bz = vel[i, 1] * tau - dz
                 inv_n = 1.0 / np.sqrt(bx * bx + bz * bz)
-                h_pred[j] += _repeller(cos_psi[j], sin_psi[j], bx, bz, inv_n, inv_2w2_pred, term)
+                np_ = _ahead(np_, -1, j, cos_psi[j], sin_psi[j], bx, bz, inv_n, 0.0, miss2, out)
+    return na, np_ + 1
+
+
+@nb.njit(cache=True)
+def _scatter(h, who, value):
+    """``h[who[k]] += value[k]`` for every k (repeated avatars add up)."""
+    for k in range(who.shape[0]):
+        h[who[k]] += value[k]
+
+
+def _add_repellers(h, obstacle, sigma_phi, inv_2sd2, widened, work, value):
+    """Add each recorded obstacle's ``-(s / norm) exp(-delta^2 / (2 w^2) - d^2 / (2
+    s_d^2))`` to its avatar's sum ``h``; ``w = s_phi + asin(half)`` if ``widened`` else
+    ``s_phi``. numpy's vectorised arctan, arcsin and exp, in the given buffers."""
+    who, ratio, amp, half, dist2 = obstacle
+    np.arctan(ratio, out=value)
+    np.multiply(value, value, out=value)  # delta^2
+    if widened:
+        np.arcsin(half, out=work)
+        work += sigma_phi
+        np.multiply(work, work, out=work)
+        work *= 2.0
+        np.divide(value, work, out=value)
+    else:
+        value *= 1.0 / (2.0 * sigma_phi * sigma_phi)
+    np.multiply(dist2, inv_2sd2, out=work)
+    value += work
+    np.negative(value, out=value)
+    np.exp(value, out=value)
+    value *= amp
+    _scatter(h, who, value)
+
+
+def heading_terms(
+    phi, pos, vel, a, b, sigma_phi, sigma_d, avoid_range, predict_range, pass_bias,
+    body_radius, avoid, predict,
+):  # fmt: skip
+    """Sums over neighbours of h_avoid (5.9) and h_pcoll (5.11) per avatar, both (N,).
+
+    Same definitions as :func:`~synergy_core.crowd.navigation.avoid_avatars` and
+    :func:`~synergy_core.crowd.navigation.predict_collisions`; ``avoid`` and
+    ``predict`` switch the two terms on. The pairs are taken in blocks of
+    :data:`BLOCK`: a compiled pass records the repellers ahead (:func:`obstacles`),
+    then numpy evaluates them with its vectorised arctan, arcsin and exp (about five
+    times faster than one libm call per pair) and they are summed per avatar.
+    """
+    n = phi.shape[0]
+    h_avoid, h_pred = np.zeros(n), np.zeros(n)
+    cos_psi, sin_psi = np.cos(phi - pass_bias), np.sin(phi - pass_bias)
+    m = 2 * min(BLOCK, a.shape[0])
+    out = (np.empty(m, np.int64), np.empty(m), np.empty(m), np.empty(m), np.empty(m))
+    work, value = np.empty(m), np.empty(m)
+    inv_2sd2 = 1.0 / (2.0 * sigma_d * sigma_d)
+    for e0 in range(0, a.shape[0], BLOCK):
+        na, first = obstacles(cos_psi, sin_psi, pos, vel, a, b, e0, min(e0 + BLOCK, a.shape[0]),
+                              float(avoid_range), float(predict_range), float(body_radius),
+                              bool(avoid), bool(predict), out)  # fmt: skip
+        avoided = tuple(x[:na] for x in out)
+        _add_repellers(h_avoid, avoided, sigma_phi, inv_2sd2, True, work[:na], value[:na])
+        predicted = tuple(x[first:] for x in out)
+        _add_repellers(h_pred, predicted, sigma_phi, inv_2sd2, False, work[first:], value[first:])
     return h_avoid, h_pred
 
 
