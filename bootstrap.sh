@@ -21,6 +21,9 @@ APT_PACKAGES=(python3 python3-venv python3-pip libegl1 libegl-mesa0 libgl1 libgl
               libxcb-icccm4 libxcb-keysyms1 libxcb-image0 libxcb-render-util0 libxcb-shape0
               libxcb-xkb1 libxkbcommon-x11-0 libxcb-cursor0)
 EXTRAS="render,c3d,distributed,experiments,analysis,test"
+# Only for the test suite: the BIDS validator (npm) and a headless browser for the reports.
+TEST_APT_PACKAGES=(chromium)
+BIDS_VALIDATOR_VERSION=1.15.0
 
 log() { printf '[bootstrap] %s\n' "$*"; }
 
@@ -86,8 +89,21 @@ setup_venv() {
   echo "$want" > "$stamp"
 }
 
+setup_test_tools() {  # the official BIDS validator in .tools/bids (node), checked by its version
+  local bin=.tools/bids/node_modules/.bin/bids-validator
+  if [ -x "$bin" ] && [ "$("$bin" --version 2>/dev/null)" = "$BIDS_VALIDATOR_VERSION" ]; then return 0; fi
+  log "installing bids-validator $BIDS_VALIDATOR_VERSION (npm) into .tools/bids"
+  npm install --prefix .tools/bids --no-audit --no-fund --silent "bids-validator@$BIDS_VALIDATOR_VERSION"
+  [ "$("$bin" --version)" = "$BIDS_VALIDATOR_VERSION" ]
+}
+
 install_apt "${APT_PACKAGES[@]}"
+if [ "$ACTION" = test ]; then
+  install_apt "${TEST_APT_PACKAGES[@]}"
+  command -v npm >/dev/null || install_apt nodejs npm
+fi
 setup_venv
+if [ "$ACTION" = test ]; then setup_test_tools; fi
 export PATH="$PWD/.venv/bin:$PATH"
 
 case "$ACTION" in
