@@ -176,7 +176,8 @@ def _run(args) -> int:
             session = make_session(*_ask_participant(design))
         session.paths.folder.mkdir(parents=True, exist_ok=True)
         inject = simulate is not None and args.simulate_input == "xdotool"
-        display = Display(design, args.window or design.display["window"], session.paths.log,
+        display = Display(session.design, args.window or design.display["window"],
+                          session.paths.log,
                           inject=inject)  # fmt: skip
         by = "human" if simulate is None else f"simulated-{args.simulate_input}"
         try:

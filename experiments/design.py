@@ -5,20 +5,27 @@ without a display. Every error names the file and the key (``[timeline.fixation_
 
 A design (see ``experiments/naturalness-rating.toml``)::
 
-    [experiment]   name (BIDS task label), seed, response = rating | 2afc | yesno | staircase
+    [experiment]   name (BIDS task label), seed,
+                   response = rating | 2afc | nafc | yesno | staircase
     [participant]  fields asked in the dialog, e.g. { age = "", handedness = ["right", "left"] }
     [display]      refresh_hz, width_cm, distance_cm, window, color, photodiode ...
     [stimuli]      manifest = "stim/manifest.csv"   (a ``synergy stimuli batch`` output)
                    or batch = "naturalness" + render / factors overrides (generated on first use;
                    its models learned on dataset = a dataset name or a folder of one's own files)
     [factors]      design factor -> levels (manifest columns), crossed
+    [conditions]   file = "conditions.csv" (or .xlsx): one condition per row, instead
+                   of [factors] (``experiments.conditions``)
+    [counterbalance] blocks, keys, between (``experiments.counterbalance``)
+    [catch]        count or proportion, key, text (``experiments.catch``)
     [instructions] text, break_text, end_text
     [practice]     trials
-    [[blocks]]     name, repeats
+    [[blocks]]     name, repeats, levels (the block's subset of factor levels)
     [order]        max_run_length, run_factor, break_every
     [timeline]     fixation_s, blank_s, response_window_s, respond_during_stimulus, feedback_s
-    [response]     kind-specific: keys, method, labels, question, layout, target, isi_s
-    [staircase]    factor, method (updown | questplus), start, steps, n_up, n_down, n_trials
+    [response]     kind-specific: keys, method, labels, question, layout, target, isi_s,
+                   alternatives (``experiments.responses``)
+    [staircase]    factor, method (updown | questplus), start, steps, n_up, n_down, n_trials,
+                   stairs (interleaved staircases), interleave
     [observer]     the simulated observer's parameters (``experiments.observer``)
 
 Trial order (per participant and session): the conditions (factor levels crossed) are
@@ -38,6 +45,9 @@ from pathlib import Path
 
 import numpy as np
 
+from experiments import catch as catch_trials
+from experiments import conditions as conditions_file
+from experiments import counterbalance as cb
 from experiments.ranges import check_numbers
 from synergy_core import SynergyError
 
@@ -46,7 +56,7 @@ class DesignError(SynergyError, ValueError):
     """An experiment design is invalid; the message names the file and the key."""
 
 
-RESPONSES = ("rating", "2afc", "yesno", "staircase")
+RESPONSES = ("rating", "2afc", "nafc", "yesno", "staircase")
 TABLES = {
     "experiment": {"name", "title", "seed", "response"},
     "participant": {"fields"},
@@ -55,22 +65,28 @@ TABLES = {
     "stimuli": {"manifest", "batch", "dataset", "render", "factors", "styles", "design",
                 "live"},
     "factors": None,  # any manifest column
+    "conditions": {"file"},
+    "counterbalance": {"blocks", "keys", "between"},
+    "catch": {"count", "proportion", "key", "text"},
     "instructions": {"text", "break_text", "end_text"},
     "practice": {"trials"},
-    "blocks": {"name", "repeats"},
+    "blocks": {"name", "repeats", "levels"},
     "order": {"max_run_length", "run_factor", "break_every"},
     "timeline": {"fixation_s", "blank_s", "response_window_s", "respond_during_stimulus",
-                 "feedback_s"},
-    "response": {"keys", "method", "labels", "question", "layout", "target", "isi_s"},
-    "staircase": {"factor", "method", "start", "steps", "n_up", "n_down", "n_trials"},
-    "observer": {"rating", "choice", "yesno", "rt", "stimulus_seed"},
+                 "feedback_s", "rt_reference"},
+    "response": {"keys", "method", "labels", "question", "layout", "target", "isi_s",
+                 "alternatives"},
+    "staircase": {"factor", "method", "start", "steps", "n_up", "n_down", "n_trials",
+                  "stairs", "interleave"},
+    "observer": {"rating", "choice", "yesno", "rt", "catch", "stimulus_seed"},
 }  # fmt: skip
 DEFAULTS = {
     "display": {"refresh_hz": 60.0, "refresh_tolerance": 0.05, "width_cm": 53.0,
                 "distance_cm": 60.0, "window": "1024x768", "color": [-1.0, -1.0, -1.0],
                 "photodiode": False, "photodiode_size_px": 40, "stimulus_height_deg": 12.0},
     "timeline": {"fixation_s": 0.5, "blank_s": 0.2, "response_window_s": 5.0,
-                 "respond_during_stimulus": False, "feedback_s": 0.0},
+                 "respond_during_stimulus": False, "feedback_s": 0.0,
+                 "rt_reference": "stimulus"},
     "instructions": {"text": "", "break_text": "Take a short break. Press space to go on.",
                      "end_text": "Thank you!"},
     "order": {"max_run_length": 0, "run_factor": "", "break_every": 0},
@@ -147,26 +163,57 @@ class ExperimentDesign:
     response_opts: dict
     staircase: dict
     observer: dict
+    condition_rows: list | None = None
+    counterbalance: dict = field(default_factory=dict)
+    catch: dict = field(default_factory=dict)
 
     def conditions(self) -> list[dict]:
         """Every crossing of the factor levels, in the order of the file.
 
-        A staircase design's own factor is left out: the staircase sets it per trial.
+        With a conditions file, its rows. A staircase design's own factor is left out:
+        the staircase sets it per trial.
         """
         skip = self.staircase.get("factor")
+        if self.condition_rows is not None:
+            out: list[dict] = []
+            for row in self.condition_rows:
+                cond = {k: v for k, v in row.items() if k != skip}
+                if cond not in out or skip is None:
+                    out.append(cond)
+            return out
         names = [f for f in self.factors if f != skip]
         levels = [self.factors[f] for f in names]
         return [dict(zip(names, c, strict=True)) for c in itertools.product(*levels)]
+
+    def assignment(self, participant: str) -> cb.Assignment | None:
+        """The participant's counterbalancing cell (None without ``[counterbalance]``)."""
+        return cb.assign(self.counterbalance, participant, self.blocks,
+                         self.response_opts["keys"], self.factors)  # fmt: skip
+
+    def block_conditions(self, block: dict, assignment: cb.Assignment | None) -> list[dict]:
+        """The conditions of one block: its ``levels`` and the participant's group."""
+        keep = dict(block.get("levels", {}))
+        if assignment is not None and self.counterbalance.get("between"):
+            keep[self.counterbalance["between"]] = [assignment.group]
+        out = [c for c in self.conditions()
+               if all(c.get(f, v[0]) in v for f, v in keep.items())]  # fmt: skip
+        if not out:
+            fail(self.path, "blocks", f"block {block['name']!r} has no condition left")
+        return out
+
+    def stair_trials(self) -> int:
+        """Trials per block of a staircase design (all interleaved staircases together)."""
+        stairs = self.staircase.get("stairs") or [self.staircase]
+        return sum(s["n_trials"] for s in stairs)
 
     def order_seed(self, participant: str, session: str) -> int:
         """Seed of one participant's session order (same inputs -> same order)."""
         key = f"{self.seed}|{participant}|{session}".encode()
         return int.from_bytes(hashlib.sha256(key).digest()[:8], "little")
 
-    def n_main_trials(self) -> int:
-        if self.response == "staircase":
-            return sum(self.staircase["n_trials"] for _ in self.blocks)
-        return sum(b["repeats"] for b in self.blocks) * len(self.conditions())
+    def n_main_trials(self, participant: str = "1") -> int:
+        """Main and catch trials of a participant's session (default: participant 1)."""
+        return sum(t.trial_type != "practice" for t in self.trials(participant, "1"))
 
     def trials(self, participant: str, session: str) -> list[Trial]:
         """The session's full trial order: practice, then each block shuffled.
@@ -176,21 +223,31 @@ class ExperimentDesign:
         factors' levels).
         """
         rng = np.random.default_rng(self.order_seed(participant, session))
-        conds = self.conditions()
+        assignment = self.assignment(participant)
+        blocks = {b["name"]: b for b in self.blocks}
+        names = assignment.block_order if assignment else list(blocks)
+        extras = assignment.columns() if assignment else {}
+        first = self.block_conditions(blocks[names[0]], assignment)
+        conds = first if assignment is not None else self.conditions()
         out: list[Trial] = []
         for _ in range(self.practice_trials):
-            out.append(Trial(len(out) + 1, "practice", "practice", conds[rng.integers(len(conds))]))
+            out.append(Trial(len(out) + 1, "practice", "practice",
+                             conds[rng.integers(len(conds))], extras=extras))  # fmt: skip
         n_main = 0
         every = self.order["break_every"]
-        for block in self.blocks:
+        for name in names:
+            block = blocks[name]
+            conds = self.block_conditions(block, assignment)
             if self.response == "staircase":
-                items = [conds[i % len(conds)] for i in range(self.staircase["n_trials"])]
+                items = [conds[i % len(conds)] for i in range(self.stair_trials())]
                 items = [items[i] for i in rng.permutation(len(items))]
             else:
                 items = self._constrained(rng, conds * block["repeats"])
-            for cond in items:
+            for cond, is_catch in catch_trials.insert(rng, self.catch, items, conds):
                 brk = every > 0 and n_main > 0 and n_main % every == 0
-                out.append(Trial(len(out) + 1, block["name"], "main", cond, brk))
+                kind, more = ("catch", {"catch_answer": self.catch["key"]}) if is_catch else (
+                    "main", {})  # fmt: skip
+                out.append(Trial(len(out) + 1, name, kind, cond, brk, extras | more))
                 n_main += 1
         return out
 
@@ -250,7 +307,7 @@ def _factors(path: Path, raw: dict) -> dict:
     return out
 
 
-def _blocks(path: Path, raw: dict) -> list[dict]:
+def _blocks(path: Path, raw: dict, factors: dict) -> list[dict]:
     blocks = raw.get("blocks", [{"name": "main", "repeats": 1}])
     if not isinstance(blocks, list) or not blocks:
         fail(path, "blocks", "must be an array of tables [[blocks]] with name and repeats")
@@ -258,31 +315,43 @@ def _blocks(path: Path, raw: dict) -> list[dict]:
     for i, b in enumerate(blocks):
         for key in b:
             if key not in TABLES["blocks"]:
-                fail(path, f"blocks.{i}.{key}", "unknown key; keys are name, repeats")
+                fail(path, f"blocks.{i}.{key}", "unknown key; keys are name, repeats, levels")
         name = _typed(path, f"blocks.{i}.name", b.get("name", f"block{i + 1}"), str)
         reps = _typed(path, f"blocks.{i}.repeats", b.get("repeats", 1), int)
         if not _LABEL.match(name) or name == "practice":
             fail(path, f"blocks.{i}.name", f"{name!r}: letters and digits, not 'practice'")
         if reps < 1:
             fail(path, f"blocks.{i}.repeats", "must be at least 1")
-        out.append({"name": name, "repeats": reps})
+        entry = {"name": name, "repeats": reps}
+        if "levels" in b:
+            entry["levels"] = _block_levels(path, i, b["levels"], factors)
+        out.append(entry)
+    if len({b["name"] for b in out}) != len(out):
+        fail(path, "blocks", "block names must be distinct")
+    return out
+
+
+def _block_levels(path: Path, i: int, levels, factors: dict) -> dict:
+    """A block's ``levels = { factor = [levels] }``: the subset of conditions it shows."""
+    if not isinstance(levels, dict) or not levels:
+        fail(path, f"blocks.{i}.levels", "must be a table factor = [levels]")
+    out = {}
+    for f, want in levels.items():
+        want = want if isinstance(want, list) else [want]
+        if f not in factors:
+            fail(path, f"blocks.{i}.levels.{f}", "is not a design factor")
+        unknown = [v for v in want if v not in factors[f]]
+        if unknown or not want:
+            fail(path, f"blocks.{i}.levels.{f}", f"{unknown or want!r}: not levels of {f!r}")
+        out[f] = want
     return out
 
 
 def _response(path: Path, raw: dict, kind: str, factors: dict) -> dict:
+    from experiments.responses import check_keys
+
     r = dict(raw.get("response", {}))
-    keys = r.get("keys", KEYS[kind])
-    if not isinstance(keys, list) or not all(isinstance(k, str) for k in keys):
-        fail(path, "response.keys", "must be a list of key names")
-    want = 7 if kind == "rating" else 2
-    if len(keys) != want:
-        fail(path, "response.keys", f"a {kind} response needs {want} keys, got {len(keys)}")
-    r["keys"] = keys
-    r["method"] = r.get("method", "keys")
-    if r["method"] not in ("keys", "slider"):
-        fail(path, "response.method", f"{r['method']!r}: use keys or slider")
-    if r["method"] == "slider" and kind != "rating":
-        fail(path, "response.method", "a slider answers rating designs only")
+    check_keys(path, r, kind)
     r["labels"] = r.get("labels", ["very unnatural", "very natural"])
     r["question"] = _typed(path, "response.question", r.get("question", ""), str)
     r["layout"] = r.get("layout", "side-by-side")
@@ -290,7 +359,7 @@ def _response(path: Path, raw: dict, kind: str, factors: dict) -> dict:
         fail(path, "response.layout", f"{r['layout']!r}: use side-by-side or sequential")
     r["isi_s"] = _typed(path, "response.isi_s", r.get("isi_s", 0.5), float)
     target = r.get("target", {})
-    if kind in ("2afc", "staircase", "yesno"):
+    if kind in ("2afc", "nafc", "staircase", "yesno"):
         if not isinstance(target, dict) or len(target) != 1:
             fail(path, "response.target", 'needs one factor = level: { source = "original" }')
         (tf, tl), = target.items()
@@ -324,6 +393,9 @@ def _staircase(path: Path, raw: dict, kind: str, factors: dict) -> dict:
     s["n_trials"] = _typed(path, "staircase.n_trials", s.get("n_trials", 30), int)
     if s["n_trials"] < 1:
         fail(path, "staircase.n_trials", "must be at least 1")
+    from experiments.multistair import check_stairs
+
+    check_stairs(path, s)
     return s
 
 
@@ -377,7 +449,8 @@ def load(path: str | Path, overrides: dict | None = None) -> ExperimentDesign:
     kind = exp.get("response")
     if kind not in RESPONSES:
         fail(path, "experiment.response", f"{kind!r}: use one of {', '.join(RESPONSES)}")
-    factors = _factors(path, raw)
+    read = conditions_file.read(path, raw)
+    factors = read[0] if read is not None else _factors(path, raw)
     fields = raw.get("participant", {}).get("fields", {})
     if not isinstance(fields, dict):
         fail(path, "participant.fields", "must be a table of field = default or [choices]")
@@ -402,6 +475,11 @@ def load(path: str | Path, overrides: dict | None = None) -> ExperimentDesign:
             fail(path, f"timeline.{key}", "must not be negative")
     if timeline["response_window_s"] <= 0:
         fail(path, "timeline.response_window_s", "must be positive")
+    if timeline["rt_reference"] not in ("stimulus", "prompt"):
+        fail(path, "timeline.rt_reference", f"{timeline['rt_reference']!r}: use stimulus or prompt")
+    if timeline["rt_reference"] == "prompt" and timeline["respond_during_stimulus"]:
+        fail(path, "timeline.rt_reference", "no prompt is shown when responses come during "
+             "the stimulus; use stimulus")  # fmt: skip
     order = _merge(path, raw, "order")
     if order["run_factor"] and order["run_factor"] not in factors:
         fail(path, "order.run_factor", f"{order['run_factor']!r} is not a design factor")
@@ -409,15 +487,22 @@ def load(path: str | Path, overrides: dict | None = None) -> ExperimentDesign:
     if practice < 0:
         fail(path, "practice.trials", "must not be negative")
     observer = raw.get("observer", {})
+    blocks = _blocks(path, raw, factors)
+    response_opts = _response(path, raw, kind, factors)
     design = ExperimentDesign(
         path=path, sha256=hashlib.sha256(data).hexdigest(), name=name,
         title=_typed(path, "experiment.title", exp.get("title", name), str), seed=seed,
         response=kind, factors=factors, participant_fields=fields, display=display,
         stimuli=stim, instructions=_merge(path, raw, "instructions"), practice_trials=practice,
-        blocks=_blocks(path, raw), order=order, timeline=timeline,
-        response_opts=_response(path, raw, kind, factors),
+        blocks=blocks, order=order, timeline=timeline, response_opts=response_opts,
         staircase=_staircase(path, raw, kind, factors), observer=observer,
+        condition_rows=None if read is None else read[1],
+        counterbalance=cb.check(path, raw, blocks, response_opts["keys"], factors),
+        catch=catch_trials.check(path, raw, response_opts["keys"]),
     )  # fmt: skip
+    if design.catch and kind == "staircase":
+        fail(path, "catch", "a staircase design has no catch trials (its trials are the "
+             "staircase's steps)")  # fmt: skip
     from experiments.observer import SimulatedObserver
 
     SimulatedObserver.validate(design)

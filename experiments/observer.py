@@ -3,16 +3,22 @@
 Parameters come from the design's ``[observer]`` tables (CONTRACTS.md):
 
 - ``[observer.rating]`` ``factor``, ``means`` (level -> latent mean), ``sd_participant``,
-  ``sd_stimulus``, ``sd_noise``, ``cutpoints`` (6 increasing thresholds). The latent
-  rating ``r* = mu_condition + u_participant + v_stimulus + e`` (u, v, e normal) is cut
-  into 1..7: the rating is 1 + the number of cutpoints below r*.
+  ``sd_stimulus``, ``sd_noise``, ``cutpoints`` (N - 1 increasing thresholds for an
+  N-point scale; default 1.5, 2.5, ..., N - 0.5). The latent rating
+  ``r* = mu_condition + u_participant + v_stimulus + e`` (u, v, e normal) is cut into
+  1..N: the rating is 1 + the number of cutpoints below r*. A visual-analogue slider
+  (``method = "vas"``) answers r* itself, clipped to 1..N and rounded to 0.01.
 - ``[observer.choice]`` forced choice: ``P(correct | x) = g + (1 - g - l) F((x - a) / b)``
   with ``threshold`` a, ``width`` b, ``lapse`` l, ``guess`` g (0.5) and ``sigmoid``
   F = logistic | normal, where x is the staircase factor's level; without an intensity,
-  ``p_correct`` (a number, or a table level -> probability keyed on ``factor``).
+  ``p_correct`` (a number, or a table level -> probability keyed on ``factor``). An
+  n-alternative choice (nafc) answers the target's position with ``p_correct``, else
+  one of the other positions at random.
 - ``[observer.yesno]`` ``dprime`` (number or table keyed on ``factor``), ``criterion`` c:
   ``P(yes) = Phi(+d/2 - c)`` for a signal (the target level), ``Phi(-d/2 - c)`` otherwise.
 - ``[observer.rt]`` shifted log-normal: ``rt = shift_s + exp(mu + sigma z)`` seconds.
+- ``[observer.catch]`` ``p_correct``: a catch trial is answered with its required key
+  with this probability, else with one of the response keys at random.
 
 Stimulus effects v are drawn once per stimulus from ``stimulus_seed`` (default: the
 design seed), so all participants share them (crossed design); the participant offset u
@@ -35,7 +41,8 @@ CHOICE = {"factor": "", "threshold": 0.5, "width": 0.1, "lapse": 0.02, "guess": 
           "sigmoid": "logistic", "p_correct": 0.75}  # fmt: skip
 YESNO = {"factor": "", "dprime": 1.0, "criterion": 0.0}
 RT = {"shift_s": 0.25, "mu": -0.7, "sigma": 0.35}
-TABLES = {"rating": RATING, "choice": CHOICE, "yesno": YESNO, "rt": RT}
+CATCH = {"p_correct": 0.97}
+TABLES = {"rating": RATING, "choice": CHOICE, "yesno": YESNO, "rt": RT, "catch": CATCH}
 
 
 def _hash_seed(*parts) -> int:
@@ -49,7 +56,8 @@ def _phi(z: float) -> float:
 
 @dataclass(frozen=True)
 class Answer:
-    """What the observer answers: ``value`` (rating 1..7, 'left'/'right', 'yes'/'no')."""
+    """What the observer answers: ``value`` (rating 1..N, 'left'/'right', a position
+    '1'..'n', 'yes'/'no', or a catch trial's key name)."""
 
     value: object
     rt_s: float
@@ -85,6 +93,9 @@ class SimulatedObserver:
             table = dict(defaults)
             table.update(raw.get(name, {}))
             out[name] = table
+        n = len(design.response_opts["keys"]) if design.response == "rating" else 7
+        if "cutpoints" not in raw.get("rating", {}):
+            out["rating"]["cutpoints"] = [i + 0.5 for i in range(1, n)]
         out["stimulus_seed"] = raw.get("stimulus_seed", design.seed)
         return out
 
@@ -103,8 +114,10 @@ class SimulatedObserver:
                          f"unknown key; keys are {', '.join(TABLES[name])}")  # fmt: skip
         p = cls.parameters(design)
         cuts = p["rating"]["cutpoints"]
-        if len(cuts) != 6 or list(cuts) != sorted(cuts):
-            fail(path, "observer.rating.cutpoints", "needs 6 increasing thresholds")
+        n = len(design.response_opts["keys"]) if design.response == "rating" else 7
+        if len(cuts) != n - 1 or list(cuts) != sorted(cuts):
+            fail(path, "observer.rating.cutpoints", f"needs {n - 1} increasing thresholds "
+                 f"(one between each two of the {n} points)")  # fmt: skip
         for name in ("rating", "choice", "yesno"):
             factor = p[name]["factor"]
             if factor and factor not in design.factors:
@@ -122,6 +135,8 @@ class SimulatedObserver:
             fail(path, "observer.choice.sigmoid", "use logistic or normal")
         if c["width"] <= 0 or not 0 <= c["lapse"] < 1 - c["guess"]:
             fail(path, "observer.choice", "needs width > 0 and 0 <= lapse < 1 - guess")
+        if not 0 <= p["catch"]["p_correct"] <= 1:
+            fail(path, "observer.catch.p_correct", "must be a probability (0 to 1)")
         if p["rt"]["sigma"] < 0:
             fail(path, "observer.rt.sigma", "must not be negative")
 
@@ -152,7 +167,7 @@ class SimulatedObserver:
         return c["guess"] + (1.0 - c["guess"] - c["lapse"]) * f
 
     def answer(self, trial: int, condition: dict, stimulus: str, target_side: str | None = None,
-               intensity: float | None = None) -> Answer:  # fmt: skip
+               intensity: float | None = None, catch_key: str | None = None) -> Answer:  # fmt: skip
         """Answer one trial (the same trial of the same participant always alike).
 
         Parameters
@@ -168,15 +183,26 @@ class SimulatedObserver:
             'left' or 'right' (first or second) for forced choice.
         intensity : float, optional
             The staircase factor's level.
+        catch_key : str, optional
+            A catch trial's required answer.
         """
         rng = np.random.default_rng(_hash_seed("trial", self.seed, self.participant, trial))
         kind = self.design.response
-        if kind == "rating":
+        opts = self.design.response_opts
+        if catch_key is not None:
+            keys = list(opts["keys"])
+            ok = rng.random() < self.params["catch"]["p_correct"]
+            value: object = catch_key if ok else keys[int(rng.integers(len(keys)))]
+        elif kind == "rating":
             r = self.params["rating"]
-            mu = float(r["means"].get(str(condition[r["factor"]]), 4.0)) if r["factor"] else 4.0
+            mid = (len(opts["keys"]) + 1) / 2.0
+            mu = float(r["means"].get(str(condition[r["factor"]]), mid)) if r["factor"] else mid
             latent = mu + self.participant_offset + self.stimulus_effect(stimulus)
             latent += float(rng.normal(0.0, r["sd_noise"]))
-            value: object = 1 + int(np.searchsorted(r["cutpoints"], latent))
+            if opts["method"] == "vas":
+                value = round(min(max(latent, 1.0), float(len(opts["keys"]))), 2)
+            else:
+                value = 1 + int(np.searchsorted(r["cutpoints"], latent))
         elif kind == "yesno":
             y = self.params["yesno"]
             d = self._level_value(y, "yesno", condition, "dprime")
@@ -185,9 +211,12 @@ class SimulatedObserver:
             p_yes = _phi((d / 2.0 if signal else -d / 2.0) - y["criterion"])
             value = "yes" if rng.random() < p_yes else "no"
         else:
+            from experiments.responses import positions
+
             correct = rng.random() < self.p_correct(condition, intensity)
-            other = {"left": "right", "right": "left"}[target_side]
-            value = target_side if correct else other
+            others = [p for p in positions(kind, opts["alternatives"]) if p != target_side]
+            pick = 0 if len(others) == 1 else int(rng.integers(len(others)))
+            value = target_side if correct else others[pick]
         r = self.params["rt"]
         rt = r["shift_s"] + math.exp(r["mu"] + r["sigma"] * rng.standard_normal())
         return Answer(value, float(rt))

@@ -6,8 +6,11 @@ a mismatch with the design's ``[display] refresh_hz``, and runs each trial's tim
 fixation, stimulus (DESIGN.md 7: refresh k shows content time k D from the onset flip),
 blank, response window, feedback. Every flip is timed (``psychopy.core.getTime`` right
 after ``win.flip()``, the timebase of the keyboard's key-down times) and logged.
-Responses: ``psychopy.hardware.keyboard.Keyboard(backend='ptb')`` (reaction time =
-key-down time - onset flip) and ``psychopy.visual.Slider`` for mouse ratings. Without
+Responses (``experiments.responses``): ``psychopy.hardware.keyboard.Keyboard(backend='ptb')``
+(reaction time = key-down time - onset flip; from the prompt's first flip as well), N-point
+key scales, ``psychopy.visual.Slider`` for mouse ratings (ticks, or continuous for a
+visual-analogue scale), a mouse click on one of the stimuli (``experiments.choice``) and
+catch trials (their required key). Without
 vertical sync (Xvfb) flips are paced to the nominal interval (``experiments.timing``).
 """
 
@@ -18,6 +21,7 @@ from dataclasses import dataclass, field
 
 from experiments.design import ExperimentDesign
 from experiments.observer import Answer
+from experiments.responses import answer_key, key_value, points, positions, prompt
 from experiments.stimulus import TrialStimulus
 from experiments.timing import (
     RefreshCheck,
@@ -46,6 +50,7 @@ class TrialResult:
     rt_s: float | None
     stats: dict
     frames: list = field(default_factory=list)
+    rt_prompt_s: float | None = None
 
 
 def _window_size(spec: str) -> tuple[bool, tuple[int, int]]:
@@ -114,6 +119,8 @@ class Display:
         self.D = self.refresh.interval_s
         self.win.monitorFramePeriod = self.D  # live stimuli choose their synthesis step from it
         self.slider = None
+        self.choice = None
+        self.catch_key: str | None = None
 
     # -- flips -------------------------------------------------------------------------
 
@@ -172,8 +179,11 @@ class Display:
     # -- one trial ---------------------------------------------------------------------
 
     def present(self, trial: int, stim: TrialStimulus, answer: Answer | None,
-                target_side: str | None) -> TrialResult:  # fmt: skip
-        """Run one trial's timeline; ``answer`` is the simulated observer's, if any."""
+                target_side: str | None, catch_key: str | None = None) -> TrialResult:  # fmt: skip
+        """Run one trial's timeline; ``answer`` is the simulated observer's, if any.
+
+        ``catch_key``: a catch trial's required key (its prompt is the ``[catch]`` text).
+        """
         tl = self.design.timeline
         opts = self.design.response_opts
         frames: list[tuple] = []
@@ -187,7 +197,8 @@ class Display:
         stim.prepare(self.win)
         self._timed(lambda: self.fixation.draw(), tl["fixation_s"], "fixation", log)
         respond_now = tl["respond_during_stimulus"]
-        keys = list(opts["keys"])
+        keys = list(opts["keys"]) + ([catch_key] if catch_key else [])
+        self.catch_key = catch_key
         self.kb.clearEvents()
         # stimulus: refresh k shows content time k * D (DESIGN.md 7)
         target = self.predicted_flip()
@@ -217,7 +228,7 @@ class Display:
             target = self.predicted_flip()
             k = int(round((target - t0) / self.D))
         offset = self._timed(lambda: None, tl["blank_s"], "blank", log)
-        stim.close()
+        self.choice = stim if opts["method"] == "mouse" else None  # clicked after the blank
         stats = stimulus_stats([None if f[3] is None else f[3] / 1e3 for f in frames
                                 if f[6] == "stimulus"], self.D)  # fmt: skip
         if answer is not None and not self.inject:  # direct: the model's answer and time
@@ -227,12 +238,17 @@ class Display:
             response, key_time, r_onset = self._respond(answer, target_side, injected, log)
         else:
             r_onset = t0
+        stim.close()
+        self.choice = None
         rt = None if key_time is None else key_time - t0
+        rt_prompt = None if key_time is None or respond_now else key_time - r_onset
+        if tl["rt_reference"] == "prompt":
+            rt = rt_prompt
         if tl["feedback_s"] > 0 and target_side is not None and response is not None:
             self.text.text = "correct" if response == target_side else "wrong"
             self._timed(lambda: self.text.draw(), tl["feedback_s"], "feedback", log)
         return TrialResult(t0 - self.t_zero, offset - self.t_zero, r_onset - self.t_zero,
-                           response, rt, stats, frames)  # fmt: skip
+                           response, rt, stats, frames, rt_prompt)  # fmt: skip
 
     def _timed(self, draw, duration_s: float, phase: str, log) -> float:
         """Flip ``draw`` for ``duration_s`` (at least one flip); return the first flip time."""
@@ -247,11 +263,9 @@ class Display:
         return first
 
     def _value(self, name: str, keys: list[str]):
-        i = keys.index(name)
-        kind = self.design.response
-        if kind == "rating":
-            return i + 1
-        return ("yes", "no")[i] if kind == "yesno" else ("left", "right")[i]
+        if name == getattr(self, "catch_key", None):
+            return name  # a catch trial's answer is the key itself
+        return key_value(self.design.response, self.design.response_opts, keys.index(name))
 
     def _poll(self, keys: list[str], stim: TrialStimulus, frame: int):
         """The first answer key since the last poll, and its key-down time.
@@ -276,15 +290,24 @@ class Display:
         from psychopy import visual
 
         opts = self.design.response_opts
-        keys = list(opts["keys"])
+        catch = getattr(self, "catch_key", None)
+        keys = list(opts["keys"]) + ([catch] if catch else [])
         slider = None
-        if opts["method"] == "slider":
+        n = points(opts)
+        if opts["method"] in ("slider", "vas"):
             w = self.win.size[0] * 0.6
-            slider = visual.Slider(self.win, ticks=list(range(1, 8)), labels=opts["labels"],
-                                   granularity=1, style="rating", size=(w, 30), pos=(0, -100),
-                                   units="pix", labelHeight=18)  # fmt: skip
+            vas = opts["method"] == "vas"
+            slider = visual.Slider(self.win, ticks=[1, n] if vas else list(range(1, n + 1)),
+                                   labels=opts["labels"], granularity=0 if vas else 1,
+                                   style="rating", size=(w, 30), pos=(0, -100), units="pix",
+                                   labelHeight=18)  # fmt: skip
             self.slider = slider
-        self.text.text = opts["question"] or self._prompt()
+        choice = self.choice
+        if choice is not None:
+            self.mouse.clickReset()
+        self.text.text = self._prompt()
+        if catch:
+            self.text.text = self.design.catch["text"]
         if not self.design.timeline["respond_during_stimulus"]:
             self.kb.clearEvents()  # else a key since the onset still counts
         window = self.design.timeline["response_window_s"]
@@ -294,37 +317,48 @@ class Display:
             self.text.draw()
             if slider is not None:
                 slider.draw()
+            if choice is not None:
+                choice.draw_last()
             t = self.flip(target)
             log(t, "response", None)
             if onset is None:
                 onset = t
+                if choice is not None:
+                    self.mouse.clickReset()  # press times from here (Mouse.getPressed)
                 if once:
                     return None, None, onset
                 if answer is not None and not injected:
                     self._inject(answer, target_side, onset)
             value, key_time = self._poll(keys, _NoStimulus(), 0)
             if value is None and slider is not None and slider.getRating() is not None:
-                value, key_time = int(slider.getRating()), t
+                r = float(slider.getRating())
+                value, key_time = (round(r, 2) if opts["method"] == "vas" else int(r)), t
+            if value is None and choice is not None:
+                hit = choice.clicked(self.mouse)
+                if hit is not None:
+                    names = positions(self.design.response, opts["alternatives"])
+                    _, times = self.mouse.getPressed(getTime=True)
+                    value, key_time = names[hit], onset + float(times[0])
             if value is not None:
                 return value, key_time, onset
             target = self.predicted_flip()
         return None, None, onset
 
     def _prompt(self) -> str:
-        keys = self.design.response_opts["keys"]
-        kind = self.design.response
-        if kind == "rating":
-            return f"How natural? {keys[0]} (not at all) ... {keys[-1]} (fully)"
-        if kind == "yesno":
-            return f"Recorded? {keys[0]} = yes, {keys[1]} = no"
-        return f"Which one is the recorded person? {keys[0]} or {keys[1]}"
+        """The design's question (and, with counterbalanced keys, each key's answer)."""
+        opts = self.design.response_opts
+        mapping = prompt(self.design.response, opts)
+        if not opts["question"]:
+            return mapping
+        cbk = self.design.counterbalance.get("keys", "none")
+        return opts["question"] + (f"\n{mapping}" if cbk != "none" else "")
 
     # -- the simulated observer through the real input path ------------------------------
 
     def tick_xy(self, value: int) -> tuple[int, int]:
         """Screen pixel of the slider tick ``value`` (for xdotool)."""
         s = self.slider
-        frac = (value - 1) / 6.0
+        frac = (float(value) - 1) / (points(self.design.response_opts) - 1)
         x = s.pos[0] + (frac - 0.5) * s.size[0]
         wx, wy = self.win.winHandle.get_location()
         w, h = self.win.size
@@ -333,20 +367,27 @@ class Display:
     def _inject(self, answer: Answer, target_side, t_ref: float) -> None:
         """Type (or click) the answer with xdotool at ``t_ref + answer.rt_s``."""
         delay = max(0.0, t_ref + answer.rt_s - self.core.getTime())
-        if self.design.response_opts["method"] == "slider":
-            x, y = self.tick_xy(int(answer.value))
+        opts = self.design.response_opts
+        catch = getattr(self, "catch_key", None)
+        if catch is None and opts["method"] in ("slider", "vas", "mouse"):
+            if opts["method"] == "mouse":
+                x, y = self.choice_xy(answer.value)
+            else:
+                x, y = self.tick_xy(answer.value)
             _xdotool(["mousemove", str(x), str(y), "sleep", f"{delay:.4f}", "mousedown", "1",
                       "sleep", "0.05", "mouseup", "1"])  # fmt: skip
             return
-        keys = self.design.response_opts["keys"]
-        kind = self.design.response
-        if kind == "rating":
-            key = keys[int(answer.value) - 1]
-        elif kind == "yesno":
-            key = keys[0 if answer.value == "yes" else 1]
-        else:
-            key = keys[0 if answer.value == "left" else 1]
-        _xdotool(["sleep", f"{delay:.4f}", "key", key])
+        key = answer.value if catch is not None else answer_key(self.design.response, opts,
+                                                               answer.value)  # fmt: skip
+        _xdotool(["sleep", f"{delay:.4f}", "key", str(key)])
+
+    def choice_xy(self, value) -> tuple[int, int]:
+        """Screen pixel of the centre of the stimulus at answer ``value`` (for xdotool)."""
+        names = positions(self.design.response, self.design.response_opts["alternatives"])
+        x, y = self.choice.centre_px(self.win, names.index(value))
+        wx, wy = self.win.winHandle.get_location()
+        w, h = self.win.size
+        return int(round(wx + w / 2 + x)), int(round(wy + h / 2 - y))
 
 
 class _NoStimulus:

@@ -6,7 +6,10 @@ the trials that are not yet in the trial file through a presenter and appends ea
 finished trial. Presenters: ``experiments.presentation.Display`` (PsychoPy window) and
 ``SyntheticPresenter`` (no window: ``synergy experiment simulate``, frames synthesised at
 the nominal rate). Staircases are ``psychopy.data.StairHandler`` / ``QuestPlusHandler``;
-on ``--resume`` they are replayed from the recorded answers.
+on ``--resume`` they are replayed from the recorded answers (interleaved staircases:
+``experiments.multistair``). A counterbalanced design (``experiments.counterbalance``)
+runs with the participant's block order and key mapping: ``Session.design`` holds the
+participant's keys.
 """
 
 from __future__ import annotations
@@ -15,10 +18,13 @@ import datetime
 import functools
 import json
 import platform
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from experiments import catch as catch_trials
+from experiments import counterbalance as cb
+from experiments import responses
 from experiments.bids import (
     COLUMNS,
     SessionPaths,
@@ -55,6 +61,19 @@ class TrialPlan:
     target: dict | None = None
     target_side: str | None = None
     intensity: float | None = None
+    foils: list = field(default_factory=list)
+    stair: str | None = None
+
+    @property
+    def catch_key(self) -> str | None:
+        """A catch trial's required answer (None on other trials)."""
+        return self.trial.extras.get("catch_answer")
+
+    def ordered(self, kind: str, n: int) -> list[dict]:
+        """The choice's stimuli from the left: the target at its position, foils around."""
+        names = responses.positions(kind, n)
+        foils = iter(self.foils or [self.stimulus])
+        return [self.target if p == self.target_side else next(foils) for p in names]
 
 
 class Staircase:
@@ -116,8 +135,11 @@ class SyntheticPresenter:
         frames = [f"{trial}\t{i}\t{f:.6f}\t{ms if i else 'n/a'}\t0\t{i * self.D:.6f}\tstimulus"
                   for i, f in enumerate(flips)]  # fmt: skip
         stats = stimulus_stats([None] + [self.D] * (n - 1), self.D)
+        prompt_rt = None if tl["respond_during_stimulus"] else answer.rt_s
+        if tl["rt_reference"] == "prompt":
+            rt = prompt_rt
         return TrialResult(float(t0), float(offset), float(r_onset), answer.value, float(rt),
-                           stats, frames)  # fmt: skip
+                           stats, frames, prompt_rt)  # fmt: skip
 
 
 class Session:
@@ -145,12 +167,16 @@ class Session:
                  stimset: StimulusSet | None, simulate: int | None = None,
                  resume: bool = False, durable: bool = True,
                  verify_files: bool = True):  # fmt: skip
-        self.design = design
         self.participant = check_label("participant", participant)
         self.session = check_label("session", session)
         self.paths = SessionPaths.of(out, participant, session, design.name)
         self.stimset = stimset
         self.order = design.trials(participant, session)
+        self.assignment = design.assignment(participant)
+        if self.assignment is not None:  # the participant's key mapping
+            design = replace(design, response_opts=design.response_opts
+                             | {"keys": list(self.assignment.keys)})  # fmt: skip
+        self.design = design
         self.plans = self._plans()
         self.verify_files = verify_files and stimset is not None
         if self.verify_files:
@@ -173,9 +199,17 @@ class Session:
                                     durable=self.durable)  # fmt: skip
         self.completed = self.writer.completed
         self._check_resumed()
-        self.staircase = Staircase(self.design) if self.design.response == "staircase" else None
+        self.staircase = None
+        if self.design.response == "staircase" and self.design.staircase["stairs"]:
+            from experiments.multistair import MultiStaircase
+
+            levels = sorted(float(v) for v in self.design.factors[self.design.staircase["factor"]])
+            seed = self.design.order_seed(self.participant, self.session)
+            self.staircase = MultiStaircase(self.design.staircase, levels, seed)
+        elif self.design.response == "staircase":
+            self.staircase = Staircase(self.design)
         if self.staircase is not None:
-            for row in self.completed:
+            for row in self.completed:  # replay: the same answers give the same next level
                 if row["trial_type"] == "main":
                     self.staircase.next()
                     self.staircase.add(row["correct"] == "1", float(row["staircase_intensity"]))
@@ -185,10 +219,19 @@ class Session:
     def _columns(self) -> list[str]:
         cols = list(COLUMNS) + [f for f in self.design.factors if f not in COLUMNS]
         cols += ["trial_type", "response_onset_s", "answered_by"]
-        if self.design.response in ("2afc", "staircase"):
+        if self.design.response in ("2afc", "nafc", "staircase"):
             cols += ["target_stimulus", "target_sha256", "target_side"]
+        if self.design.response == "nafc":
+            cols += ["stimuli_by_position"]
         if self.design.response == "staircase":
             cols += ["staircase_intensity"]
+        if self.design.staircase.get("stairs"):
+            cols += ["staircase_label"]
+        cols += list(responses.COLUMNS)
+        if self.design.catch:
+            cols += list(catch_trials.COLUMNS)
+        if self.design.counterbalance:
+            cols += list(cb.COLUMNS)
         if "live" in self.design.stimuli:
             from experiments.live.design import columns as live_columns
 
@@ -221,10 +264,13 @@ class Session:
                 continue
             rows = self._rows_for(cond)
             plan.stimulus = rows[occ % len(rows)]
-            if self.design.response == "2afc":
+            if self.design.response in ("2afc", "nafc"):
                 trows = self._rows_for(cond | target)
                 plan.target = trows[occ % len(trows)]
                 plan.target_side = self._side(trial)
+            if self.design.response == "nafc":  # n - 1 foils: the condition's rows in turn
+                n = self.design.response_opts["alternatives"]
+                plan.foils = [rows[(occ + j) % len(rows)] for j in range(n - 1)]
             plans.append(plan)
         return plans
 
@@ -232,6 +278,7 @@ class Session:
         """Manifest rows this session may show (a staircase: every level of its factor)."""
         rows = [p.stimulus for p in self.plans if p.stimulus]
         rows += [p.target for p in self.plans if p.target]
+        rows += [f for p in self.plans for f in p.foils]
         if self.design.response == "staircase":
             factor = self.design.staircase["factor"]
             target = self.design.response_opts["target"]
@@ -243,13 +290,16 @@ class Session:
 
     def _side(self, trial: Trial) -> str:
         seed = self.design.order_seed(self.participant, self.session) + trial.index
-        return ("left", "right")[int(np.random.default_rng(seed).integers(2))]
+        names = responses.positions(self.design.response, self.design.response_opts["alternatives"])
+        return names[int(np.random.default_rng(seed).integers(len(names)))]
 
     def _staircase_plan(self, plan: TrialPlan) -> None:
         level = self.staircase.next() if plan.trial.trial_type == "main" else max(
             self.staircase.levels)  # fmt: skip
         factor = self.design.staircase["factor"]
         plan.intensity = level
+        if plan.trial.trial_type == "main":
+            plan.stair = getattr(self.staircase, "label", None)
         plan.condition = plan.condition | {factor: level}
         target = self.design.response_opts["target"]
         plan.stimulus = self._rows_for(plan.condition)[0]
@@ -314,18 +364,32 @@ class Session:
                         "participant_info": self.participant_info},  # fmt: skip
             "SimulatedObserver": None if self.observer is None else self.observer.sidecar(),
         }
+        if self.assignment is not None:
+            top["Counterbalance"] = self.assignment.sidecar(self.design.counterbalance)
+        if self.design.catch:
+            top["Catch"] = dict(self.design.catch)
+        # descriptions of this module's columns (under their column names)
+        descriptions = responses.DESCRIPTIONS | catch_trials.DESCRIPTIONS | cb.DESCRIPTIONS
+        descriptions["stimuli_by_position"] = (
+            "nafc: the stimulus files from the left (position 1 first), joined by ';'", None)
+        for c in self.columns:
+            if c in descriptions:
+                desc, units = descriptions[c]
+                top[c] = {"Description": desc} | ({"Units": units} if units else {})
         write_sidecar(self.paths, self.columns, self.design.factors, top)
 
     def answer(self, plan: TrialPlan) -> Answer | None:
         if self.observer is None:
             return None
         return self.observer.answer(plan.trial.index, plan.condition, plan.stimulus["path"],
-                                    plan.target_side, plan.intensity)  # fmt: skip
+                                    plan.target_side, plan.intensity, plan.catch_key)  # fmt: skip
 
     def row(self, plan: TrialPlan, result: TrialResult, answered_by: str) -> dict:
         """The trial TSV row of a finished trial."""
         correct = None
-        if self.design.response in ("2afc", "staircase") and result.response is not None:
+        if plan.catch_key is not None:
+            correct = result.response == plan.catch_key
+        elif self.design.response in ("2afc", "nafc", "staircase") and result.response is not None:
             correct = result.response == plan.target_side
         elif self.design.response == "yesno" and result.response is not None:
             (tf, tl), = self.design.response_opts["target"].items()
@@ -345,7 +409,13 @@ class Session:
                     "target_side": plan.target_side}  # fmt: skip
         if plan.intensity is not None:
             row["staircase_intensity"] = plan.intensity
-        return row
+        if plan.foils:
+            n = self.design.response_opts["alternatives"]
+            row["stimuli_by_position"] = ";".join(
+                r["path"] for r in plan.ordered(self.design.response, n))
+        row["staircase_label"] = plan.stair
+        row["rt_prompt_s"] = result.rt_prompt_s
+        return row | plan.trial.extras
 
     def finish_trial(self, plan: TrialPlan, result: TrialResult, answered_by: str,
                      extras: dict | None = None) -> dict:  # fmt: skip
@@ -404,7 +474,8 @@ class Session:
             if self.staircase is not None:
                 self._staircase_plan(plan)
             stim = self.make_stimulus(plan)
-            result = display.present(plan.trial.index, stim, self.answer(plan), plan.target_side)
+            result = display.present(plan.trial.index, stim, self.answer(plan), plan.target_side,
+                                     plan.catch_key)  # fmt: skip
             rows.append(self.finish_trial(plan, result, answered_by, stim.extra_columns()))
         self.writer.close()
         self.sidecar(info, completed=True)
@@ -426,6 +497,11 @@ class Session:
         if plan.target is None:
             return VideoStimulus(root / plan.stimulus["path"], h)
         opts = self.design.response_opts
+        if self.design.response == "nafc" or opts["method"] == "mouse":
+            from experiments.choice import row_stimulus
+
+            n = opts["alternatives"]
+            return row_stimulus(root, plan.ordered(self.design.response, n), h)
         sequential = opts["layout"] == "sequential"
         sides = {plan.target_side: plan.target,
                  "right" if plan.target_side == "left" else "left": plan.stimulus}  # fmt: skip
