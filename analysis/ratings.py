@@ -269,7 +269,9 @@ def contrasts(rows: pd.DataFrame) -> pd.DataFrame:
     p_unc = "p_unc" if "p_unc" in res.columns else "p-unc"
     return pd.DataFrame({
         "a": res["A"], "b": res["B"], "t": res["T"], "dof": res["dof"],
-        "p_unc": res[p_unc], "p_holm": res[p_corr], "hedges": res["hedges"],
+        # one pair (two conditions): pingouin adds no corrected column; Holm = uncorrected
+        "p_unc": res[p_unc], "p_holm": res[p_corr] if p_corr in res else res[p_unc],
+        "hedges": res["hedges"],
         "design": "within" if within else "between",
     })
 

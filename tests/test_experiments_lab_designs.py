@@ -313,7 +313,7 @@ def test_interleaved_staircases_run_multistairhandler_and_resume_alike(tmp_path_
 
 
 def test_every_shipped_design_checks_simulates_and_analyses(tmp_path, capsys):
-    from analysis.cli import main as analyze  # noqa: F401  (import: the analysis is present)
+    """Every experiments/*.toml: `experiment check`, `experiment simulate`, `synergy analyze`."""
 
     for path in sorted((ROOT / "experiments").glob("*.toml")):
         assert main(["experiment", "check", str(path)]) in (0, 1), path  # 1: stimuli changed
@@ -336,3 +336,9 @@ def test_copy_of_shipped_design_with_its_conditions_file(tmp_path):
         shutil.copy(ROOT / "experiments" / name, tmp_path / name)
     a, b = edesign.load(BLOCKS), edesign.load(tmp_path / "naturalness-blocks.toml")
     assert a.trials("3", "1") == b.trials("3", "1")
+
+
+def test_every_accepted_design_key_is_described():
+    from experiments.schema import missing
+
+    assert missing() == []
