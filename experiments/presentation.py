@@ -263,8 +263,8 @@ class Display:
         return first
 
     def _value(self, name: str, keys: list[str]):
-        if name == getattr(self, "catch_key", None):
-            return name  # a catch trial's answer is the key itself
+        if self.catch_key is not None:
+            return name  # a catch trial's answer is the key pressed (scored against its key)
         return key_value(self.design.response, self.design.response_opts, keys.index(name))
 
     def _poll(self, keys: list[str], stim: TrialStimulus, frame: int):
@@ -290,7 +290,7 @@ class Display:
         from psychopy import visual
 
         opts = self.design.response_opts
-        catch = getattr(self, "catch_key", None)
+        catch = self.catch_key
         keys = list(opts["keys"]) + ([catch] if catch else [])
         slider = None
         n = points(opts)
@@ -368,7 +368,7 @@ class Display:
         """Type (or click) the answer with xdotool at ``t_ref + answer.rt_s``."""
         delay = max(0.0, t_ref + answer.rt_s - self.core.getTime())
         opts = self.design.response_opts
-        catch = getattr(self, "catch_key", None)
+        catch = self.catch_key
         if catch is None and opts["method"] in ("slider", "vas", "mouse"):
             if opts["method"] == "mouse":
                 x, y = self.choice_xy(answer.value)
