@@ -32,7 +32,7 @@ NUMERIC_COLUMNS = [
     "trial", "onset_s", "offset_s", "rt_s", "n_frames", "n_dropped",
     "frame_interval_ms_mean", "frame_interval_ms_max",
 ]
-RESPONSE_KINDS = ("rating", "2afc", "yesno", "staircase")
+RESPONSE_KINDS = ("rating", "2afc", "nafc", "yesno", "staircase")
 _TRUE = {"1", "1.0", "true", "yes"}
 _FALSE = {"0", "0.0", "false", "no"}
 

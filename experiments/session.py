@@ -364,6 +364,14 @@ class Session:
                         "participant_info": self.participant_info},  # fmt: skip
             "SimulatedObserver": None if self.observer is None else self.observer.sidecar(),
         }
+        opts = self.design.response_opts
+        top["Design"]["response_options"] = {  # what the response column's values mean
+            "keys": list(opts["keys"]), "method": opts["method"],
+            **({"points": responses.points(opts), "labels": list(opts["labels"])}
+               if self.design.response == "rating" else {}),
+            **({"alternatives": opts["alternatives"]} if self.design.response == "nafc" else {}),
+            "rt_reference": self.design.timeline["rt_reference"],
+        }  # fmt: skip
         if self.assignment is not None:
             top["Counterbalance"] = self.assignment.sidecar(self.design.counterbalance)
         if self.design.catch:

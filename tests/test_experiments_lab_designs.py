@@ -73,6 +73,9 @@ def test_key_mapping_and_group_are_counterbalanced_and_recorded(tmp_path):
         assert c["key_mapping"] == k and c["participant_number"] == int(p)
         assert c["cell"] == int(p) - 1 and c["n_cells"] == 4
         assert meta["cb_keys"]["Description"].startswith("The participant's response keys")
+        assert meta["Design"]["response_options"] | {"keys": None} == {
+            "keys": None, "method": "keys", "points": 5, "rt_reference": "prompt",
+            "labels": ["very unnatural", "very natural"]}
     # a between-subject factor: each participant sees one level, alternating by number
     g = edesign.load(BLOCKS, {"counterbalance": {"blocks": "none", "between": "display"},
                               "blocks": [{"name": "main", "repeats": 1}]})  # fmt: skip
