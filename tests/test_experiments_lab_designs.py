@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import re
 import shutil
 from collections import Counter
 from pathlib import Path
@@ -345,3 +346,43 @@ def test_every_accepted_design_key_is_described():
     from experiments.schema import missing
 
     assert missing() == []
+
+
+@pytest.mark.parametrize("overrides,key", [
+    ({"counterbalance.blocks": "random"}, "[counterbalance.blocks] 'random': use none"),
+    ({"counterbalance.between": "colour"}, "[counterbalance.between] 'colour' is not a design"),
+    ({"catch.key": "1"}, "[catch.key] '1' is also a response key"),
+    ({"catch.proportion": 0.2}, "[catch] give one of count"),
+    ({"catch.count": -1}, "[catch.count] -1: must be"),
+    ({"response.keys": [str(i) for i in range(12)]},
+     "[response.keys] a rating scale needs 2 to 11"),
+    ({"response.method": "mouse"}, "[response.method] 'mouse': a rating design takes keys, slider"),
+    ({"response.alternatives": 3}, "[response.alternatives] only an nafc design"),
+    ({"blocks": [{"name": "a", "levels": {"display": ["nope"]}}, {"name": "b"}]},
+     "[blocks.0.levels.display] ['nope']: not levels"),
+    ({"timeline.rt_reference": "key"}, "[timeline.rt_reference] 'key': use stimulus or prompt"),
+    ({"observer.rating.cutpoints": [1.5, 2.5]}, "[observer.rating.cutpoints] needs 4 increasing"),
+])  # fmt: skip
+def test_bad_lab_design_keys_name_file_and_key(overrides, key):
+    with pytest.raises(edesign.DesignError) as err:
+        edesign.load(BLOCKS, overrides)
+    assert str(BLOCKS) in str(err.value) and key in str(err.value)
+
+
+def test_bad_staircase_and_choice_keys_name_the_key(tmp_path):
+    path = tmp_path / "multi.toml"
+    path.write_text(MULTI.format(manifest="m.csv"))
+    for overrides, key in (({"staircase.method": "questplus"}, "[staircase.method] interleaved"),
+                           ({"staircase.interleave": "shuffle"}, "[staircase.interleave]"),
+                           ({"staircase.stairs": [{"label": "x"}]}, "[staircase.stairs] needs 2"),
+                           ({"staircase.stairs": [{"label": "x"}, {"label": "x"}]},
+                            "stair labels must be distinct")):  # fmt: skip
+        with pytest.raises(edesign.DesignError, match=re.escape(key)):
+            edesign.load(path, overrides)
+    nafc = choice_design(tmp_path, Path("m.csv"), KINDS["nafc3keys"][1], "n.toml")
+    nafc.write_text(nafc.read_text().replace("{kind}", "nafc"))
+    for overrides, key in (({"response.alternatives": 9}, "[response.alternatives] 9"),
+                           ({"response.keys": ["1", "2"]}, "needs 3 keys, got 2"),
+                           ({"response.layout": "sequential"}, "[response.layout] nafc")):
+        with pytest.raises(edesign.DesignError, match=re.escape(key)):
+            edesign.load(nafc, overrides)
