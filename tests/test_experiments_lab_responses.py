@@ -160,3 +160,26 @@ p_correct = 0.6
     rt_err = [float(r["rt_prompt_s"]) - a.rt_s for r, a in zip(rows, want, strict=True)]
     print("mouse rt error ms", np.round(np.array(rt_err) * 1e3, 1))
     assert all(-0.005 < e < 0.06 for e in rt_err)  # press seen at the next event dispatch
+
+
+def test_shipped_counterbalanced_design_runs_in_a_window(tmp_path, xvfb_display):  # noqa: F811
+    """naturalness-blocks.toml as participant 3 (cell 2: the first block order, keys
+    reversed), answered by xdotool: every trial once, block order and keys as assigned."""
+    from experiments_support import ROOT
+
+    design = ROOT / "experiments" / "naturalness-blocks.toml"
+    rows = _run(design, tmp_path, "3")
+    d = load(design)
+    a = d.assignment("3")
+    assert a.keys == ["5", "4", "3", "2", "1"] and a.cell == 2
+    assert [int(r["trial"]) for r in rows] == list(range(1, 12))
+    blocks = [r["block"] for r in rows if r["trial_type"] != "practice"]
+    assert list(dict.fromkeys(blocks)) == a.block_order
+    assert all(r["display"] == r["block"] for r in rows if r["trial_type"] != "practice")
+    obs = SimulatedObserver(d, 7, "3")
+    for r in rows:
+        catch = r["catch_answer"] if r["trial_type"] == "catch" else None
+        want = obs.answer(int(r["trial"]), {"source": r["source"], "display": r["display"]},
+                          r["stimulus"], catch_key=catch).value  # fmt: skip
+        assert r["response"] == str(want)
+    assert sum(r["trial_type"] == "catch" for r in rows) == 2
