@@ -129,6 +129,13 @@ DOC: dict[str, dict[str, tuple[str, str, str]]] = {
 }  # fmt: skip
 
 RULES = """\
+## Example
+
+`experiments/naturalness-blocks.toml`: conditions from `naturalness-conditions.csv`, two
+blocks (`levels`: avatars, point-light walkers) in Latin-square order, the keys of its
+5-point scale reversed for every other pair of participants, one catch trial per block,
+reaction times from the prompt.
+
 ## Counterbalancing rule
 
 The participant number `p` is the integer formed by the digits of the participant label
