@@ -79,14 +79,18 @@ class MultiStaircase:
         The factor's levels, ascending.
     seed : int
         Seed of the handler's interleaving (the session's order seed).
+    n_blocks : int
+        Blocks of the session: each stair runs ``n_trials`` per block, continuing across
+        blocks.
     """
 
-    def __init__(self, staircase: dict, levels: list[float], seed: int):
+    def __init__(self, staircase: dict, levels: list[float], seed: int, n_blocks: int = 1):
         from psychopy import data
 
         self.levels = levels
         conditions = [{"label": st["label"], "startVal": st["start"], "stepSizes": st["steps"],
-                       "nUp": st["n_up"], "nDown": st["n_down"], "nTrials": st["n_trials"],
+                       "nUp": st["n_up"], "nDown": st["n_down"],
+                       "nTrials": st["n_trials"] * n_blocks,  # n_trials per block
                        "nReversals": 0, "stepType": "lin", "minVal": levels[0],
                        "maxVal": levels[-1]} for st in staircase["stairs"]]  # fmt: skip
         self.handler = data.MultiStairHandler(

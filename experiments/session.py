@@ -205,7 +205,8 @@ class Session:
 
             levels = sorted(float(v) for v in self.design.factors[self.design.staircase["factor"]])
             seed = self.design.order_seed(self.participant, self.session)
-            self.staircase = MultiStaircase(self.design.staircase, levels, seed)
+            self.staircase = MultiStaircase(self.design.staircase, levels, seed,
+                                            len(self.design.blocks))  # fmt: skip
         elif self.design.response == "staircase":
             self.staircase = Staircase(self.design)
         if self.staircase is not None:

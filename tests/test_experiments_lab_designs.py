@@ -314,6 +314,11 @@ def test_interleaved_staircases_run_multistairhandler_and_resume_alike(tmp_path_
     assert [float(r["staircase_intensity"]) for r in again] == [r["staircase_intensity"]
                                                                 for r in whole]  # fmt: skip
     assert [r["correct"] for r in again] == [str(int(r["correct"])) for r in whole]
+    # two blocks: each stair runs its n_trials per block, continuing across blocks
+    two = edesign.load(path, {"blocks": [{"name": "a"}, {"name": "b"}]})
+    rows = Session(two, "01", "1", tmp_path / "c", resolve(two), simulate=2).simulate()
+    assert len(rows) == 48 and Counter(r["staircase_label"] for r in rows) == {"high": 24,
+                                                                              "low": 24}
 
 
 def test_every_shipped_design_checks_simulates_and_analyses(tmp_path, capsys):
