@@ -141,6 +141,15 @@ def _read_sidecar(tsv: Path) -> dict:
     return side
 
 
+def _software(side: dict) -> dict:
+    """Software versions: ``Software`` (a BIDS sidecar: ``SoftwareVersions`` is a string),
+    or the ``SoftwareVersions`` object of sidecars written before."""
+    for key in ("Software", "SoftwareVersions"):
+        if isinstance(side.get(key), dict):
+            return side[key]
+    return {}
+
+
 def _read_rows(tsv: Path) -> tuple[pd.DataFrame, str | None]:
     """The complete rows of a trial TSV (all strings) and a note on a cut last row."""
     try:
@@ -260,7 +269,7 @@ def load_sessions(
         info = SessionInfo(
             file=tsv, design=str(design["name"]), design_sha256=str(design["sha256"]),
             response=design["response"], factors={k: list(v) for k, v in design["factors"].items()},
-            observer=side.get("SimulatedObserver"), software=side.get("SoftwareVersions", {}),
+            observer=side.get("SimulatedObserver"), software=_software(side),
             display=side.get("Display", {}), n_trials=len(table), cut=cut, extras=extras,
             meta=design,
         )

@@ -1,12 +1,17 @@
 """Session files in the BIDS behavioural layout, written so that no answered trial is lost.
 
-``DIR/sub-<id>/ses-<n>/beh/sub-<id>_ses-<n>_task-<task>_`` + ``beh.tsv`` (one row per
-trial), ``beh.json`` (sidecar: every column described, design, software, display,
-simulated observer), ``frames.tsv`` (every flip of every trial) and ``log.txt``
-(PsychoPy's log). Each trial's frame rows and then its trial row are appended, flushed
-and fsync'd when the trial ends, so a session killed at any moment (SIGKILL included)
-keeps every finished trial; the trial row is the commit mark. A session folder that holds
-a trial file is never overwritten: it is resumed (``resume=True``) or refused.
+``DIR`` (``--out``) is a BIDS dataset (:mod:`experiments.bids_dataset`: description,
+participants, ``.bidsignore``). ``DIR/sub-<id>/ses-<n>/beh/sub-<id>_ses-<n>_task-<task>_`` +
+``beh.tsv`` (one row per trial), ``beh.json`` (sidecar: the columns described under their
+names, task metadata, design, software, display, simulated observer), ``frames.tsv`` +
+``frames.json`` (every flip of every trial), ``log.txt`` (PsychoPy's log, appended on
+resume) and ``psychopy.csv`` (the session as PsychoPy's ``ExperimentHandler`` writes it,
+:mod:`experiments.widecsv`); BIDS has no suffix for the last four, so ``.bidsignore``
+lists them. Each trial's frame rows and then its trial row are appended, flushed and
+fsync'd when the trial ends, so a session killed at any moment (SIGKILL included) keeps
+every finished trial; the trial row is the commit mark. A session folder that holds a
+trial file is never overwritten: it is resumed (``resume=True``) or refused, and one
+process at a time writes it (:mod:`experiments.sessionlock`).
 """
 
 from __future__ import annotations
@@ -54,7 +59,7 @@ DESCRIPTIONS = {
     "staircase_intensity": ("Level of the staircase factor the staircase asked for", None),
     "answered_by": ("human, or simulated (direct) / simulated-xdotool (injected input)", None),
 }  # fmt: skip
-_LABEL = re.compile(r"^[A-Za-z0-9]+$")
+_LABEL = re.compile(r"[A-Za-z0-9]+")  # matched whole (fullmatch: no newline)
 
 
 class SessionError(SynergyError, RuntimeError):
@@ -63,7 +68,7 @@ class SessionError(SynergyError, RuntimeError):
 
 def check_label(kind: str, label: str) -> str:
     """A BIDS label: letters and digits only (no path characters)."""
-    if not _LABEL.match(str(label)):
+    if not _LABEL.fullmatch(str(label)):
         raise SessionError(
             f"--{kind} {label!r}: a BIDS label has letters and digits only (no '/', '-', '_', '.')"
         )
@@ -81,7 +86,25 @@ class SessionPaths:
     def of(cls, out: str | Path, participant: str, session: str, task: str) -> SessionPaths:
         p, s = check_label("participant", participant), check_label("session", session)
         folder = Path(out) / f"sub-{p}" / f"ses-{s}" / "beh"
-        return cls(folder, f"sub-{p}_ses-{s}_task-{task}")
+        return cls(folder, f"sub-{p}_ses-{s}_task-{check_label('task', task)}")
+
+    @property
+    def root(self) -> Path:
+        """The BIDS dataset root (``--out``)."""
+        return self.folder.parent.parent.parent
+
+    @property
+    def lock(self) -> Path:
+        """The session's lock file (a dot file: BIDS tools skip it)."""
+        return self.folder / f".{self.stem}.lock"
+
+    @property
+    def frames_sidecar(self) -> Path:
+        return self.folder / f"{self.stem}_frames.json"
+
+    @property
+    def wide_csv(self) -> Path:
+        return self.folder / f"{self.stem}_psychopy.csv"
 
     @property
     def trials(self) -> Path:
@@ -179,10 +202,16 @@ class SessionWriter:
             f.truncate(end)
         done = {row["trial"] for row in self.completed}
         if self.paths.frames.exists():
-            flines, _ = _complete_lines(self.paths.frames)
-            keep = flines[:1] + [ln for ln in flines[1:] if ln.split("\t", 1)[0] in done]
-            with atomic_path(self.paths.frames) as tmp:
-                tmp.write_text("".join(ln + "\n" for ln in keep))
+            # frame rows precede their trial row: rows of an unfinished trial are a tail,
+            # cut in place (the file is appended to, never replaced)
+            data = self.paths.frames.read_bytes()
+            end = pos = data.find(b"\n") + 1
+            while (nl := data.find(b"\n", pos)) >= 0:
+                if data[pos:nl].split(b"\t", 1)[0].decode() in done:
+                    end = nl + 1
+                pos = nl + 1
+            with open(self.paths.frames, "r+b") as f:
+                f.truncate(end)
 
     def _append(self, f, lines: list[str]) -> None:
         f.write("".join(ln + "\n" for ln in lines))
@@ -205,24 +234,51 @@ class SessionWriter:
         self._frames.close()
 
 
-def write_sidecar(paths: SessionPaths, columns: list[str], factors: dict, top: dict) -> Path:
-    """Write the JSON sidecar atomically: one entry per column plus ``top`` keys."""
+#: Columns named like BIDS entities: the file name carries them (``sub-``, ``ses-``,
+#: ``task-``); a sidecar key of that name would be read as metadata (pybids raises
+#: ``BIDSConflictingValuesError``), so they are not described in the sidecar.
+ENTITY_COLUMNS = ("participant", "session", "task")
+FRAME_DESCRIPTIONS = {
+    "trial": ("Trial index of the trial TSV", None),
+    "frame": ("Flip number within the trial", None),
+    "flip_s": ("Flip time from the session start (one clock across resumed runs)", "s"),
+    "interval_ms": ("Time since the previous flip; n/a for a trial's first flip", "ms"),
+    "dropped": ("Refreshes missed before this flip (0 = on time)", None),
+    "content_time_s": ("Content time k*D shown by a stimulus frame, else n/a", "s"),
+    "phase": ("Trial phase of the flip", None),
+}  # fmt: skip
+PHASES = ("fixation", "stimulus", "blank", "response", "feedback")
+
+
+def _described(desc: str, units: str | None) -> dict:
+    return {"Description": desc} | ({"Units": units} if units else {})
+
+
+def sidecar_columns(columns: list[str], factors: dict) -> dict:
+    """Column name -> BIDS column description (Description, Units, Levels)."""
     doc: dict = {}
     for c in columns:
-        if c in factors:
-            doc[c] = {"Description": f"Design factor {c!r}", "Levels": {str(v): str(v)
-                      for v in factors[c]}}  # fmt: skip
+        if c in ENTITY_COLUMNS:
             continue
-        desc, units = DESCRIPTIONS.get(c, (f"Per-trial value {c!r} of the stimulus", None))
-        doc[c] = {"Description": desc} | ({"Units": units} if units else {})
-    doc["FramesFile"] = {
-        "trial": "trial index of the trial TSV", "frame": "flip number within the trial",
-        "flip_s": "flip time from the session start, s", "interval_ms": "since the previous flip",
-        "dropped": "refreshes missed before this flip (0 = on time)",
-        "content_time_s": "content time k*D shown by a stimulus frame (DESIGN.md 7), else n/a",
-        "phase": "fixation | stimulus | blank | response | feedback",
-    }  # fmt: skip
-    doc.update(top)
+        if c in factors:
+            doc[c] = {"Description": f"Design factor {c!r}",
+                      "Levels": {str(v): str(v) for v in factors[c]}}  # fmt: skip
+            continue
+        doc[c] = _described(*DESCRIPTIONS.get(c, (f"Per-trial value {c!r} of the stimulus", None)))
+    return doc
+
+
+def write_sidecar(paths: SessionPaths, columns: list[str], factors: dict, top: dict) -> Path:
+    """Write the trial and frame sidecars atomically: one entry per column plus ``top``."""
+    bad = sorted(set(top) & set(ENTITY_COLUMNS))
+    if bad:  # a programming error: these keys break BIDS readers
+        raise ValueError(f"sidecar keys {bad} are BIDS entities")
+    doc = sidecar_columns(columns, factors) | top
     with atomic_path(paths.sidecar) as tmp:
         tmp.write_text(json.dumps(doc, indent=2, default=str) + "\n")
+    frames = {c: _described(*FRAME_DESCRIPTIONS[c]) for c in FRAME_COLUMNS}
+    frames["phase"]["Levels"] = {p: f"{p} phase of the trial" for p in PHASES}
+    frames["TaskName"] = top.get("TaskName")
+    with atomic_path(paths.frames_sidecar) as tmp:
+        tmp.write_text(json.dumps(frames, indent=2) + "\n")
     return paths.sidecar

@@ -1,7 +1,8 @@
 """``synergy experiment``: run, check and simulate experiment sessions.
 
-- ``synergy experiment run DESIGN.toml --participant ID --session N --out DIR
-  [--simulate SEED] [--resume] [--window fullscreen|WxH]``
+- ``synergy experiment run DESIGN.toml --participant ID [--participant-info KEY=VALUE ...]
+  [--session N] --out DIR [--simulate SEED] [--resume] [--window fullscreen|WxH]``
+  (``--out`` is a BIDS dataset: docs/sessions.md)
 - ``synergy experiment check DESIGN.toml``: validates, prints the number of trials, the
   expected duration and any missing stimulus;
 - ``synergy experiment simulate DESIGN.toml --out DIR --participants N [--sessions 1]
@@ -37,6 +38,9 @@ def register(sub) -> None:
     r = s.add_parser("run", help="run a session in a PsychoPy window")
     r.add_argument("design", type=Path, help="experiment design TOML (experiments/*.toml)")
     r.add_argument("--participant", help="participant label (asked in a dialog when missing)")
+    r.add_argument("--participant-info", action="append", default=[], metavar="KEY=VALUE",
+                   help="a demographic for participants.tsv, e.g. age=31 (repeatable; "
+                        "without --participant the dialog shows them)")
     r.add_argument("--session", default="1", help="session label (default 1)")
     r.add_argument("--out", type=Path, default=Path("data"), help="data root (default data/)")
     r.add_argument("--simulate", type=SEED, metavar="SEED", help="a simulated observer answers")
@@ -114,39 +118,55 @@ def _check(args) -> int:
 def _simulate(args) -> int:
     import time
 
-    from experiments.session import Session
+    from experiments.bids_dataset import register
+    from experiments.session import Session, software_versions
     from experiments.stimset import resolve
 
     design = _load(args)
     stimset = resolve(design, generate=False)
     t0 = time.perf_counter()
     n = 0
-    for p in range(1, args.participants + 1):
+    labels = [f"sim{p:03d}" for p in range(1, args.participants + 1)]
+    for label in labels:
         for ses in range(1, args.sessions + 1):
-            session = Session(design, f"sim{p:03d}", str(ses), args.out, stimset,
+            session = Session(design, label, str(ses), args.out, stimset,
                               simulate=args.seed, durable=False, verify_files=False)  # fmt: skip
+            session.register_dataset = False  # once for all, below
             n += len(session.simulate())
+    register(args.out, design, software_versions()["synergy-lab"], dict.fromkeys(labels, {}))
     dt = time.perf_counter() - t0
     print(f"{n} trials of {args.participants} simulated participants in {dt:.2f} s "
           f"-> {args.out}")  # fmt: skip
     return 0
 
 
-def _ask_participant(design) -> tuple[str, str, dict]:
+def _ask_participant(design, given: dict) -> tuple[str, str, dict]:
+    """The participant dialog: label, session and the design's demographic fields."""
     from psychopy import gui
 
+    from experiments.bids import check_label
+    from experiments.bids_dataset import check_info
+
     fields = {"participant": "", "session": "1"} | dict(design.participant_fields)
+    for key, value in given.items():  # --participant-info fills the dialog in
+        if isinstance(fields.get(key), list) and value in fields[key]:
+            fields[key] = [value] + [c for c in fields[key] if c != value]
+        else:
+            fields[key] = value
     dlg = gui.DlgFromDict(fields, title=design.title, sortKeys=False)
     if not dlg.OK:
         from experiments.bids import SessionError
 
         raise SessionError("the participant dialog was cancelled; nothing was recorded")
     info = {k: v for k, v in fields.items() if k not in ("participant", "session")}
-    return str(fields["participant"]), str(fields["session"]), info
+    info = check_info(info, dict(design.participant_fields), "participant dialog")
+    label = check_label("participant", str(fields["participant"]).strip())
+    return label, check_label("session", str(fields["session"]).strip()), info
 
 
 def _run(args) -> int:
     from experiments.bids import check_label
+    from experiments.bids_dataset import parse_info
     from experiments.presentation import Display, SessionAborted
     from experiments.session import Session
     from experiments.stimset import check_factors, resolve
@@ -156,6 +176,7 @@ def _run(args) -> int:
     if args.participant is not None:
         check_label("participant", args.participant)
     check_label("session", args.session)
+    given = parse_info(args.participant_info, dict(design.participant_fields))
     stimset = resolve(design)
     check_factors(design, stimset)
     import os
@@ -169,12 +190,13 @@ def _run(args) -> int:
         return s
 
     # everything is checked before the window opens (with --participant, before the display)
-    session = None if args.participant is None else make_session(args.participant, args.session, {})
+    session = None if args.participant is None else make_session(args.participant, args.session,
+                                                                  given)  # fmt: skip
     xvfb = not os.environ.get("DISPLAY")
     with display_or_xvfb():
         if session is None:
-            session = make_session(*_ask_participant(design))
-        session.paths.folder.mkdir(parents=True, exist_ok=True)
+            session = make_session(*_ask_participant(design, given))
+        session.acquire()  # the only writer from here on (the log included)
         inject = simulate is not None and args.simulate_input == "xdotool"
         display = Display(design, args.window or design.display["window"], session.paths.log,
                           inject=inject)  # fmt: skip

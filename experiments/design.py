@@ -5,7 +5,8 @@ without a display. Every error names the file and the key (``[timeline.fixation_
 
 A design (see ``experiments/naturalness-rating.toml``)::
 
-    [experiment]   name (BIDS task label), seed, response = rating | 2afc | yesno | staircase
+    [experiment]   name (BIDS task label), seed, response = rating | 2afc | yesno | staircase,
+                   title, authors and dataset_name (BIDS dataset_description.json)
     [participant]  fields asked in the dialog, e.g. { age = "", handedness = ["right", "left"] }
     [display]      refresh_hz, width_cm, distance_cm, window, color, photodiode ...
     [stimuli]      manifest = "stim/manifest.csv"   (a ``synergy stimuli batch`` output)
@@ -48,7 +49,7 @@ class DesignError(SynergyError, ValueError):
 
 RESPONSES = ("rating", "2afc", "yesno", "staircase")
 TABLES = {
-    "experiment": {"name", "title", "seed", "response"},
+    "experiment": {"name", "title", "seed", "response", "authors", "dataset_name"},
     "participant": {"fields"},
     "display": {"refresh_hz", "refresh_tolerance", "width_cm", "distance_cm", "window",
                 "color", "photodiode", "photodiode_size_px", "stimulus_height_deg"},
@@ -82,7 +83,7 @@ KEYS = {
     "yesno": ["y", "n"],
     "staircase": ["left", "right"],
 }
-_LABEL = re.compile(r"^[A-Za-z0-9]+$")
+_LABEL = re.compile(r"[A-Za-z0-9]+")  # matched whole (fullmatch: no newline)
 
 
 def fail(path: Path, key: str, problem: str):
@@ -147,6 +148,8 @@ class ExperimentDesign:
     response_opts: dict
     staircase: dict
     observer: dict
+    authors: tuple = ()  # BIDS dataset_description Authors
+    dataset_name: str = ""  # BIDS dataset_description Name (default: the title)
 
     def conditions(self) -> list[dict]:
         """Every crossing of the factor levels, in the order of the file.
@@ -261,7 +264,7 @@ def _blocks(path: Path, raw: dict) -> list[dict]:
                 fail(path, f"blocks.{i}.{key}", "unknown key; keys are name, repeats")
         name = _typed(path, f"blocks.{i}.name", b.get("name", f"block{i + 1}"), str)
         reps = _typed(path, f"blocks.{i}.repeats", b.get("repeats", 1), int)
-        if not _LABEL.match(name) or name == "practice":
+        if not _LABEL.fullmatch(name) or name == "practice":
             fail(path, f"blocks.{i}.name", f"{name!r}: letters and digits, not 'practice'")
         if reps < 1:
             fail(path, f"blocks.{i}.repeats", "must be at least 1")
@@ -371,7 +374,7 @@ def load(path: str | Path, overrides: dict | None = None) -> ExperimentDesign:
     check_numbers(path, raw)
     exp = raw.get("experiment", {})
     name = _typed(path, "experiment.name", exp.get("name", ""), str)
-    if not _LABEL.match(name):
+    if not _LABEL.fullmatch(name):
         fail(path, "experiment.name", f"{name!r}: the task label needs letters and digits only")
     seed = _typed(path, "experiment.seed", exp.get("seed", 0), int)
     kind = exp.get("response")
@@ -409,6 +412,9 @@ def load(path: str | Path, overrides: dict | None = None) -> ExperimentDesign:
     if practice < 0:
         fail(path, "practice.trials", "must not be negative")
     observer = raw.get("observer", {})
+    authors = _typed(path, "experiment.authors", exp.get("authors", []), list)
+    if not all(isinstance(a, str) and a.strip() for a in authors):
+        fail(path, "experiment.authors", "must be a list of author names (strings)")
     design = ExperimentDesign(
         path=path, sha256=hashlib.sha256(data).hexdigest(), name=name,
         title=_typed(path, "experiment.title", exp.get("title", name), str), seed=seed,
@@ -417,6 +423,8 @@ def load(path: str | Path, overrides: dict | None = None) -> ExperimentDesign:
         blocks=_blocks(path, raw), order=order, timeline=timeline,
         response_opts=_response(path, raw, kind, factors),
         staircase=_staircase(path, raw, kind, factors), observer=observer,
+        authors=tuple(authors),
+        dataset_name=_typed(path, "experiment.dataset_name", exp.get("dataset_name", ""), str),
     )  # fmt: skip
     from experiments.observer import SimulatedObserver
 

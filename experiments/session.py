@@ -15,6 +15,7 @@ import datetime
 import functools
 import json
 import platform
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,13 +26,16 @@ from experiments.bids import (
     SessionWriter,
     check_label,
     check_target,
+    format_value,
     write_sidecar,
 )
 from experiments.design import ExperimentDesign, Trial
 from experiments.observer import Answer, SimulatedObserver
 from experiments.presentation import TrialResult
+from experiments.sessionlock import FileLock
 from experiments.stimset import StimulusSet, verify
 from experiments.timing import stimulus_stats
+from experiments.widecsv import row_end
 
 
 @functools.cache
@@ -161,18 +165,57 @@ class Session:
         self.columns = self._columns()
         self.resume = resume
         self.durable = durable
+        self.lock = FileLock(self.paths.lock, f"session sub-{self.participant} ses-"
+                             f"{self.session} task-{design.name}")  # fmt: skip
+        self.lock.check()  # refused now (before any window) when another process writes it
         check_target(self.paths, resume)
         self.writer: SessionWriter | None = None
         self.completed: list[dict] = []
         self.staircase = None
         self.participant_info: dict = {}
+        #: add this participant to the dataset's participants.tsv when opening (a batch
+        #: of simulations does it once for all, :func:`experiments.bids_dataset.register`)
+        self.register_dataset = True
+        self.wide = None
+        self.clock_origin: float | None = None  # Unix time of the session clock's zero
+
+    def acquire(self) -> None:
+        """Become the session's only writer (its folder and lock file are created).
+
+        Raises
+        ------
+        experiments.sessionlock.SessionLockedError
+            Another live process writes it (the message names its pid).
+        """
+        if self.lock.held:
+            return
+        self.lock.acquire()
+        try:
+            check_target(self.paths, self.resume)  # it may have changed since the check
+        except BaseException:
+            self.lock.release()
+            raise
+
+    def close(self) -> None:
+        """Close the files and drop the lock."""
+        if self.writer is not None:
+            self.writer.close()
+        self.lock.release()
 
     def open(self) -> None:
         """Open the trial files (new, or resumed at the next unanswered trial)."""
+        self.acquire()
+        if self.register_dataset:
+            from experiments.bids_dataset import register
+
+            register(self.paths.root, self.design, software_versions()["synergy-lab"],
+                     {self.participant: self.participant_info})  # fmt: skip
         self.writer = SessionWriter(self.paths, self.columns, resume=self.resume,
                                     durable=self.durable)  # fmt: skip
         self.completed = self.writer.completed
         self._check_resumed()
+        previous = self._previous().get("Session", {})
+        self.clock_origin = previous.get("clock_origin_unix")
         self.staircase = Staircase(self.design) if self.design.response == "staircase" else None
         if self.staircase is not None:
             for row in self.completed:
@@ -277,13 +320,20 @@ class Session:
 
     # -- running -----------------------------------------------------------------------
 
+    def _previous(self) -> dict:
+        if not self.paths.sidecar.exists():
+            return {}
+        try:
+            return json.loads(self.paths.sidecar.read_text())
+        except (OSError, json.JSONDecodeError):
+            return {}  # a sidecar is always renamed into place; a foreign one is replaced
+
     def sidecar(self, display: dict, completed: bool) -> None:
-        previous = {}
-        if self.paths.sidecar.exists():
-            previous = json.loads(self.paths.sidecar.read_text())
-        started = previous.get("Session", {}).get("started")
+        """Write the trial and frame sidecars (BIDS: columns by name, task metadata)."""
+        previous = self._previous().get("Session", {})
+        started = previous.get("started")
         now = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
-        resumed = previous.get("Session", {}).get("resumed", [])
+        resumed = previous.get("resumed", [])
         if self.completed and not completed and started:
             resumed = resumed + [now]
         if self.observer is not None and self.stimset is not None:
@@ -292,29 +342,68 @@ class Session:
         elif self.observer is not None:
             for plan in self.plans:
                 self.observer.stimulus_effect(plan.stimulus.get("path", ""))
+        d = self.design
+        versions = software_versions()
         top = {
-            "TaskName": self.design.name,
-            "TaskDescription": self.design.title,
+            "TaskName": d.name,
+            "TaskDescription": d.title,
+            "Instructions": d.instructions["text"] or d.title,
+            "SoftwareVersions": ", ".join(f"{k} {v}" for k, v in versions.items()),
+            "Software": versions,
             "Design": {
-                "name": self.design.name, "file": self.design.path.name,
-                "sha256": self.design.sha256,
-                "factors": {k: list(v) for k, v in self.design.factors.items()},
-                "response": self.design.response,
-                "order_seed": self.design.order_seed(self.participant, self.session),
+                "name": d.name, "file": d.path.name, "sha256": d.sha256,
+                "factors": {k: list(v) for k, v in d.factors.items()},
+                "response": d.response,
+                "order_seed": d.order_seed(self.participant, self.session),
                 "n_trials": len(self.plans),
                 # the target condition ({factor: level}) of forced-choice and yes/no
                 # designs, which the trial rows do not show (their column holds the foil)
-                **({"target": dict(self.design.response_opts["target"])}
-                   if self.design.response_opts.get("target") else {}),
+                **({"target": dict(d.response_opts["target"])}
+                   if d.response_opts.get("target") else {}),
             },  # fmt: skip
             "Stimuli": {"manifest": str(self.stimset.manifest) if self.stimset else None},
-            "SoftwareVersions": software_versions(),
             "Display": display,
+            "Monitor": {"width_cm": d.display["width_cm"], "distance_cm": d.display["distance_cm"],
+                        "refresh_hz": d.display["refresh_hz"],
+                        "stimulus_height_deg": d.display["stimulus_height_deg"]},  # fmt: skip
             "Session": {"started": started or now, "resumed": resumed, "completed": completed,
+                        "clock_origin_unix": self.clock_origin,
                         "participant_info": self.participant_info},  # fmt: skip
             "SimulatedObserver": None if self.observer is None else self.observer.sidecar(),
         }
-        write_sidecar(self.paths, self.columns, self.design.factors, top)
+        write_sidecar(self.paths, self.columns, d.factors, top)
+
+    def _clock(self, wall_at_zero: float) -> float:
+        """Seconds to add to this run's times so that a resumed session keeps one clock.
+
+        The session's clock starts at its first run (``clock_origin_unix``); a resumed run
+        continues it (wall-clock time since then, never before the last recorded trial).
+        """
+        last = max((t for t in map(row_end, self.completed) if t is not None), default=None)
+        if self.clock_origin is None:
+            if last is None:
+                self.clock_origin = wall_at_zero
+                return 0.0
+            self.clock_origin = wall_at_zero - (last + 1.0)  # a session of an older version
+        shift = wall_at_zero - self.clock_origin
+        return shift if last is None else max(shift, last + 1e-3)
+
+    def _open_wide(self, frame_rate: float | None) -> None:
+        """The PsychoPy wide CSV, rebuilt from the trials already recorded."""
+        from experiments.widecsv import WideCSV
+
+        date = datetime.datetime.now().strftime("%Y-%m-%d_%Hh%M.%S")
+        self.wide = WideCSV(self.paths.wide_csv, self.design.name,
+                            {"date": date, "psychopyVersion": software_versions()["psychopy"],
+                             "frameRate": frame_rate})  # fmt: skip
+        for row in self.completed:
+            self.wide.add(row, row_end(row))
+
+    def _wide_row(self, row: dict, save: bool) -> None:
+        text = {c: format_value(row.get(c)) for c in self.columns}
+        self.wide.add(text, row_end(text))
+        if save:
+            self.wide.save()
 
     def answer(self, plan: TrialPlan) -> Answer | None:
         if self.observer is None:
@@ -351,6 +440,8 @@ class Session:
                      extras: dict | None = None) -> dict:  # fmt: skip
         row = self.row(plan, result, answered_by) | (extras or {})
         self.writer.write_trial(row, result.frames)
+        if self.wide is not None:  # the trial TSV is the record; the CSV follows it
+            self._wide_row(row, save=self.durable)
         if self.staircase is not None and plan.trial.trial_type == "main":
             self.staircase.add(bool(row["correct"]), plan.intensity)
         return row
@@ -361,21 +452,27 @@ class Session:
         The sidecar is written once, at the end (a simulation has nothing to lose).
         """
         self.open()
-        rows = []
-        duration = self.stimset.duration_s() if self.stimset else self.design.stimuli.get(
-            "render", {}).get("duration_s", 2.0)  # fmt: skip
-        if "live" in self.design.stimuli:
-            duration = self.design.stimuli["live"]["duration_s"]
-        presenter = SyntheticPresenter(self.design, duration)
-        for plan in self.pending:
-            if self.staircase is not None:
-                self._staircase_plan(plan)
-            result = presenter.present(plan.trial.index, plan, self.answer(plan))
-            rows.append(self.finish_trial(plan, result, "simulated"))
-        self.writer.close()
-        self.sidecar({"refresh_hz_expected": self.design.display["refresh_hz"],
-                      "refresh_hz_measured": None, "simulated": True, "window": None,
-                      "xvfb": False}, completed=True)  # fmt: skip
+        try:
+            rows = []
+            duration = self.stimset.duration_s() if self.stimset else self.design.stimuli.get(
+                "render", {}).get("duration_s", 2.0)  # fmt: skip
+            if "live" in self.design.stimuli:
+                duration = self.design.stimuli["live"]["duration_s"]
+            presenter = SyntheticPresenter(self.design, duration)
+            presenter.t = self._clock(time.time())
+            self._open_wide(self.design.display["refresh_hz"])
+            for plan in self.pending:
+                if self.staircase is not None:
+                    self._staircase_plan(plan)
+                result = presenter.present(plan.trial.index, plan, self.answer(plan))
+                rows.append(self.finish_trial(plan, result, "simulated"))
+            self.writer.close()
+            self.wide.save()
+            self.sidecar({"refresh_hz_expected": self.design.display["refresh_hz"],
+                          "refresh_hz_measured": None, "simulated": True, "window": None,
+                          "xvfb": False}, completed=True)  # fmt: skip
+        finally:
+            self.close()
         return rows
 
     def run(self, display, xvfb: bool, answered_by: str = "human") -> list[dict]:
@@ -387,6 +484,15 @@ class Session:
             On escape; every trial finished before it is in the files.
         """
         self.open()
+        try:
+            return self._run(display, xvfb, answered_by)
+        finally:
+            self.close()
+
+    def _run(self, display, xvfb: bool, answered_by: str) -> list[dict]:
+        # one clock: shift this run's zero so that its times continue the session's
+        display.t_zero -= self._clock(time.time() - (display.core.getTime() - display.t_zero))
+        self._open_wide(display.refresh.measured_hz)
         d = self.design
         info = {"refresh_hz_measured": display.refresh.measured_hz,
                 "refresh_hz_expected": d.display["refresh_hz"], "vsync": display.refresh.vsync,

@@ -98,7 +98,9 @@ def test_simulate_writes_the_session_files(tmp_path):
     side = json.loads((folder / "sub-sim002_ses-1_task-naturalness_beh.json").read_text())
     assert side["SimulatedObserver"]["rating"]["means"]["pca"] == 1.0
     assert side["Display"]["simulated"] is True and side["Session"]["completed"] is True
-    assert set(side) >= set(COLUMNS) | {"TaskName", "Design", "SoftwareVersions"}
+    described = set(COLUMNS) - {"participant", "session", "task"}  # BIDS entities: not keys
+    assert set(side) >= described | {"TaskName", "Design", "SoftwareVersions"}
+    assert not set(side) & {"participant", "session", "task", "subject"}
 
 
 def test_observer_follows_its_model():
