@@ -127,13 +127,15 @@ def _simulate(args) -> int:
     t0 = time.perf_counter()
     n = 0
     labels = [f"sim{p:03d}" for p in range(1, args.participants + 1)]
+    version = software_versions()["synergy-lab"]
+    register(args.out, design, version, {})  # a dataset that cannot take them: stop now
     for label in labels:
         for ses in range(1, args.sessions + 1):
             session = Session(design, label, str(ses), args.out, stimset,
                               simulate=args.seed, durable=False, verify_files=False)  # fmt: skip
             session.register_dataset = False  # once for all, below
             n += len(session.simulate())
-    register(args.out, design, software_versions()["synergy-lab"], dict.fromkeys(labels, {}))
+    register(args.out, design, version, dict.fromkeys(labels, {}))
     dt = time.perf_counter() - t0
     print(f"{n} trials of {args.participants} simulated participants in {dt:.2f} s "
           f"-> {args.out}")  # fmt: skip
@@ -198,8 +200,12 @@ def _run(args) -> int:
             session = make_session(*_ask_participant(design, given))
         session.acquire()  # the only writer from here on (the log included)
         inject = simulate is not None and args.simulate_input == "xdotool"
-        display = Display(design, args.window or design.display["window"], session.paths.log,
-                          inject=inject)  # fmt: skip
+        try:
+            display = Display(design, args.window or design.display["window"],
+                              session.paths.log, inject=inject)  # fmt: skip
+        except BaseException:
+            session.close()  # e.g. a refresh rate that does not match: the lock goes
+            raise
         by = "human" if simulate is None else f"simulated-{args.simulate_input}"
         try:
             rows = session.run(display, xvfb, answered_by=by)

@@ -217,3 +217,34 @@ def test_stale_lock_of_a_killed_run_is_taken_over(synth, tmp_path, xvfb_display)
     # the resumed run continues the first run's clock: its first onset comes after the
     # cut run's last trial by at least the time the resume took to start
     assert float(rows[len(cut)]["onset_s"]) > float(cut[-1]["offset_s"])
+
+
+def test_dataset_files_come_from_the_design_and_what_is_there_is_kept(tmp_path, capsys):
+    design = str(ROOT / "experiments" / "naturalness-rating.toml")
+    out = tmp_path / "data"
+    out.mkdir()
+    (out / ".bidsignore").write_text("mine/\n")
+    assert main(["experiment", "simulate", design, "--out", str(out), "--set",
+                 'experiment.authors=["Ada Lovelace", "Alan Turing"]', "--set",
+                 'experiment.dataset_name="Walking naturalness"']) == 0  # fmt: skip
+    desc = json.loads((out / "dataset_description.json").read_text())
+    assert desc["Authors"] == ["Ada Lovelace", "Alan Turing"]
+    assert desc["Name"] == "Walking naturalness"
+    assert (out / ".bidsignore").read_text().splitlines()[0] == "mine/"  # kept, extended
+    assert "*_frames.tsv" in (out / ".bidsignore").read_text()
+    assert_valid_bids(out)
+    # another session into the same dataset keeps its description
+    before = (out / "dataset_description.json").read_bytes()
+    assert main(["experiment", "simulate", design, "--out", str(out), "--sessions", "2"]) == 2
+    assert "already holds this session" in capsys.readouterr().err  # ses-1 is there
+    assert (out / "dataset_description.json").read_bytes() == before
+    # a broken description is reported, not replaced
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "dataset_description.json").write_text("{not json")
+    assert main(["experiment", "simulate", design, "--out", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "dataset_description.json: not valid JSON" in err and len(err.splitlines()) == 1
+    assert (bad / "dataset_description.json").read_text() == "{not json"
+    with pytest.raises(edesign.DesignError, match=r"\[experiment.authors\]"):
+        edesign.load(design, {"experiment.authors": [1, 2]})

@@ -13,6 +13,7 @@ import subprocess
 import time
 
 import pytest
+from bids_support import assert_valid_bids, beh_files
 from experiments_support import ROOT, SYNERGY, rating_design, read_tsv, synergy, video_set
 from xvfb_display import xvfb_display  # noqa: F401
 
@@ -44,6 +45,9 @@ def test_shipped_experiment_complete_session(tmp_path, xvfb_display, name):  # n
     assert [int(r["trial"]) for r in rows] == list(range(1, n + 1))
     assert list(rows[0])[:16] == list(COLUMNS) and list(frames[0]) == list(FRAME_COLUMNS)
     assert all(v not in ("", None) for r in rows for v in r.values())  # every column filled
+    assert_valid_bids(tmp_path)  # a real session in a window: a valid BIDS dataset
+    (found,) = beh_files(tmp_path, subject="7", task=task)
+    assert found.get_entities()["session"] == "1"
     meta = json.loads(side.read_text())
     assert meta["TaskName"] == task and meta["Session"]["completed"] is True
     assert meta["Display"]["vsync"] is False  # Xvfb: flips paced to 60 Hz
@@ -149,7 +153,8 @@ def test_bad_input_stops_before_the_first_trial(synth, tmp_path, capsys, monkeyp
 def test_without_participant_a_dialog_asks(synth, tmp_path, xvfb_display):  # noqa: F811
     folder, design = synth
     argv = [*SYNERGY, "experiment", "run", str(design), "--out", str(tmp_path), "--simulate",
-            "2", "--window", "400x300", "--set", "blocks=[{name = \"main\", repeats = 1}]"]
+            "2", "--window", "400x300", "--set", "blocks=[{name = \"main\", repeats = 1}]",
+            "--participant-info", "age=29"]  # shown in the dialog, recorded
     proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)  # fmt: skip
     found = subprocess.run(["xdotool", "search", "--sync", "--name", "^synth$"],
@@ -163,3 +168,4 @@ def test_without_participant_a_dialog_asks(synth, tmp_path, xvfb_display):  # no
     assert proc.returncode == 0, err[-2000:]
     rows = read_tsv(_files(tmp_path, "42", "synth")[0])
     assert len(rows) == 2 and {r["participant"] for r in rows} == {"42"}
+    assert read_tsv(tmp_path / "participants.tsv") == [{"participant_id": "sub-42", "age": "29"}]
