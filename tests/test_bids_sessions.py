@@ -94,13 +94,15 @@ def test_participant_info_is_checked():
 
 
 def test_participants_of_concurrent_sessions_are_all_kept(tmp_path):
-    """Three processes add participants at once: the lock keeps every row (no lost update)."""
-    from experiments.bids_dataset import dataset_lock
+    """Three processes register participants at once (as sessions do when they open): the
+    dataset lock keeps every row (no lost update)."""
+    from experiments.bids_dataset import register
+
+    design = edesign.load(ROOT / "experiments" / "naturalness-rating.toml")
 
     def worker(first):
-        for i in range(first, first + 30, 3):
-            with dataset_lock(tmp_path).held_for():
-                add_participants(tmp_path, {f"p{i}": {"group": str(first)}}, {})
+        for i in range(first, 30, 3):
+            register(tmp_path, design, "test", {f"p{i}": {"group": str(first)}})
 
     ctx = multiprocessing.get_context("fork")
     procs = [ctx.Process(target=worker, args=(k,)) for k in range(3)]
@@ -114,6 +116,7 @@ def test_participants_of_concurrent_sessions_are_all_kept(tmp_path):
     assert dict(zip(parts["participant_id"], parts["group"], strict=True))["sub-p4"] == "1"
     doc = json.loads((tmp_path / "participants.json").read_text())
     assert set(doc) == {"participant_id", "group"}
+    assert json.loads((tmp_path / "dataset_description.json").read_text())["BIDSVersion"]
     # a later session of a listed participant fills in a value, keeps the others
     add_participants(tmp_path, {"p4": {"age": "30"}}, {})
     parts = pd.read_csv(tmp_path / "participants.tsv", sep="\t", dtype=str,
