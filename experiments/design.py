@@ -6,7 +6,8 @@ without a display. Every error names the file and the key (``[timeline.fixation_
 A design (see ``experiments/naturalness-rating.toml``)::
 
     [experiment]   name (BIDS task label), seed,
-                   response = rating | 2afc | nafc | yesno | staircase
+                   response = rating | 2afc | nafc | yesno | staircase,
+                   title, authors and dataset_name (BIDS dataset_description.json)
     [participant]  fields asked in the dialog, e.g. { age = "", handedness = ["right", "left"] }
     [display]      refresh_hz, width_cm, distance_cm, window, color, photodiode ...
     [stimuli]      manifest = "stim/manifest.csv"   (a ``synergy stimuli batch`` output)
@@ -58,7 +59,7 @@ class DesignError(SynergyError, ValueError):
 
 RESPONSES = ("rating", "2afc", "nafc", "yesno", "staircase")
 TABLES = {
-    "experiment": {"name", "title", "seed", "response"},
+    "experiment": {"name", "title", "seed", "response", "authors", "dataset_name"},
     "participant": {"fields"},
     "display": {"refresh_hz", "refresh_tolerance", "width_cm", "distance_cm", "window",
                 "color", "photodiode", "photodiode_size_px", "stimulus_height_deg"},
@@ -98,7 +99,7 @@ KEYS = {
     "yesno": ["y", "n"],
     "staircase": ["left", "right"],
 }
-_LABEL = re.compile(r"^[A-Za-z0-9]+$")
+_LABEL = re.compile(r"[A-Za-z0-9]+")  # matched whole (fullmatch: no newline)
 
 
 def fail(path: Path, key: str, problem: str):
@@ -166,6 +167,8 @@ class ExperimentDesign:
     condition_rows: list | None = None
     counterbalance: dict = field(default_factory=dict)
     catch: dict = field(default_factory=dict)
+    authors: tuple = ()  # BIDS dataset_description Authors
+    dataset_name: str = ""  # BIDS dataset_description Name (default: the title)
 
     def conditions(self) -> list[dict]:
         """Every crossing of the factor levels, in the order of the file.
@@ -318,7 +321,7 @@ def _blocks(path: Path, raw: dict, factors: dict) -> list[dict]:
                 fail(path, f"blocks.{i}.{key}", "unknown key; keys are name, repeats, levels")
         name = _typed(path, f"blocks.{i}.name", b.get("name", f"block{i + 1}"), str)
         reps = _typed(path, f"blocks.{i}.repeats", b.get("repeats", 1), int)
-        if not _LABEL.match(name) or name == "practice":
+        if not _LABEL.fullmatch(name) or name == "practice":
             fail(path, f"blocks.{i}.name", f"{name!r}: letters and digits, not 'practice'")
         if reps < 1:
             fail(path, f"blocks.{i}.repeats", "must be at least 1")
@@ -443,7 +446,7 @@ def load(path: str | Path, overrides: dict | None = None) -> ExperimentDesign:
     check_numbers(path, raw)
     exp = raw.get("experiment", {})
     name = _typed(path, "experiment.name", exp.get("name", ""), str)
-    if not _LABEL.match(name):
+    if not _LABEL.fullmatch(name):
         fail(path, "experiment.name", f"{name!r}: the task label needs letters and digits only")
     seed = _typed(path, "experiment.seed", exp.get("seed", 0), int)
     kind = exp.get("response")
@@ -489,6 +492,9 @@ def load(path: str | Path, overrides: dict | None = None) -> ExperimentDesign:
     observer = raw.get("observer", {})
     blocks = _blocks(path, raw, factors)
     response_opts = _response(path, raw, kind, factors)
+    authors = _typed(path, "experiment.authors", exp.get("authors", []), list)
+    if not all(isinstance(a, str) and a.strip() for a in authors):
+        fail(path, "experiment.authors", "must be a list of author names (strings)")
     design = ExperimentDesign(
         path=path, sha256=hashlib.sha256(data).hexdigest(), name=name,
         title=_typed(path, "experiment.title", exp.get("title", name), str), seed=seed,
@@ -499,6 +505,8 @@ def load(path: str | Path, overrides: dict | None = None) -> ExperimentDesign:
         condition_rows=None if read is None else read[1],
         counterbalance=cb.check(path, raw, blocks, response_opts["keys"], factors),
         catch=catch_trials.check(path, raw, response_opts["keys"]),
+        authors=tuple(authors),
+        dataset_name=_typed(path, "experiment.dataset_name", exp.get("dataset_name", ""), str),
     )  # fmt: skip
     if design.catch and kind == "staircase":
         fail(path, "catch", "a staircase design has no catch trials (its trials are the "

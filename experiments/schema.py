@@ -20,6 +20,9 @@ DOC: dict[str, dict[str, tuple[str, str, str]]] = {
         "seed": ("integer", "0", "Seed of the trial orders (with participant and session)"),
         "response": ("string", "required",
                      "rating | 2afc | nafc | yesno | staircase (docs/design-keys.md#responses)"),
+        "authors": ("list of strings", "[]", "Authors (BIDS dataset_description.json Authors)"),
+        "dataset_name": ("string", "title",
+                         "Dataset name (BIDS dataset_description.json Name)"),
     },
     "participant": {
         "fields": ("table", "{}", "Dialog fields: name = default, or name = [choices]"),

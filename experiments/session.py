@@ -14,10 +14,8 @@ participant's keys.
 
 from __future__ import annotations
 
-import datetime
-import functools
 import json
-import platform
+import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -31,24 +29,14 @@ from experiments.bids import (
     SessionWriter,
     check_label,
     check_target,
-    write_sidecar,
 )
 from experiments.design import ExperimentDesign, Trial
 from experiments.observer import Answer, SimulatedObserver
 from experiments.presentation import TrialResult
+from experiments.session_record import SessionRecord, software_versions
+from experiments.sessionlock import FileLock
 from experiments.stimset import StimulusSet, verify
 from experiments.timing import stimulus_stats
-
-
-@functools.cache
-def software_versions() -> dict:
-    """Versions for the sidecar (PsychoPy's from its metadata: no import needed)."""
-    from importlib.metadata import version
-
-    import synergy_core
-
-    return {"synergy-lab": synergy_core.__version__, "psychopy": version("psychopy"),
-            "python": platform.python_version(), "numpy": np.__version__}  # fmt: skip
 
 
 @dataclass
@@ -142,7 +130,7 @@ class SyntheticPresenter:
                            stats, frames, prompt_rt)  # fmt: skip
 
 
-class Session:
+class Session(SessionRecord):
     """A participant's session of a design, resumable, with its BIDS files.
 
     Parameters
@@ -187,18 +175,38 @@ class Session:
         self.columns = self._columns()
         self.resume = resume
         self.durable = durable
+        self.lock = FileLock(self.paths.lock, f"session sub-{self.participant} ses-"
+                             f"{self.session} task-{design.name}")  # fmt: skip
+        self.lock.check()  # refused now (before any window) when another process writes it
         check_target(self.paths, resume)
         self.writer: SessionWriter | None = None
         self.completed: list[dict] = []
         self.staircase = None
         self.participant_info: dict = {}
+        #: add this participant to the dataset's participants.tsv when opening (a batch
+        #: of simulations does it once for all, :func:`experiments.bids_dataset.register`)
+        self.register_dataset = True
+        self.wide = None
+        self.clock_origin: float | None = None  # Unix time of the session clock's zero
 
     def open(self) -> None:
         """Open the trial files (new, or resumed at the next unanswered trial)."""
+        self.acquire()
+        if self.register_dataset:
+            from experiments.bids_dataset import register
+
+            try:
+                register(self.paths.root, self.design, software_versions()["synergy-lab"],
+                         {self.participant: self.participant_info})  # fmt: skip
+            except BaseException:
+                self.lock.release()
+                raise
         self.writer = SessionWriter(self.paths, self.columns, resume=self.resume,
                                     durable=self.durable)  # fmt: skip
         self.completed = self.writer.completed
         self._check_resumed()
+        previous = self._previous().get("Session", {})
+        self.clock_origin = previous.get("clock_origin_unix")
         self.staircase = None
         if self.design.response == "staircase" and self.design.staircase["stairs"]:
             from experiments.multistair import MultiStaircase
@@ -328,65 +336,6 @@ class Session:
 
     # -- running -----------------------------------------------------------------------
 
-    def sidecar(self, display: dict, completed: bool) -> None:
-        previous = {}
-        if self.paths.sidecar.exists():
-            previous = json.loads(self.paths.sidecar.read_text())
-        started = previous.get("Session", {}).get("started")
-        now = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
-        resumed = previous.get("Session", {}).get("resumed", [])
-        if self.completed and not completed and started:
-            resumed = resumed + [now]
-        if self.observer is not None and self.stimset is not None:
-            for row in self.stimset.rows:
-                self.observer.stimulus_effect(row["path"])
-        elif self.observer is not None:
-            for plan in self.plans:
-                self.observer.stimulus_effect(plan.stimulus.get("path", ""))
-        top = {
-            "TaskName": self.design.name,
-            "TaskDescription": self.design.title,
-            "Design": {
-                "name": self.design.name, "file": self.design.path.name,
-                "sha256": self.design.sha256,
-                "factors": {k: list(v) for k, v in self.design.factors.items()},
-                "response": self.design.response,
-                "order_seed": self.design.order_seed(self.participant, self.session),
-                "n_trials": len(self.plans),
-                # the target condition ({factor: level}) of forced-choice and yes/no
-                # designs, which the trial rows do not show (their column holds the foil)
-                **({"target": dict(self.design.response_opts["target"])}
-                   if self.design.response_opts.get("target") else {}),
-            },  # fmt: skip
-            "Stimuli": {"manifest": str(self.stimset.manifest) if self.stimset else None},
-            "SoftwareVersions": software_versions(),
-            "Display": display,
-            "Session": {"started": started or now, "resumed": resumed, "completed": completed,
-                        "participant_info": self.participant_info},  # fmt: skip
-            "SimulatedObserver": None if self.observer is None else self.observer.sidecar(),
-        }
-        opts = self.design.response_opts
-        top["Design"]["response_options"] = {  # what the response column's values mean
-            "keys": list(opts["keys"]), "method": opts["method"],
-            **({"points": responses.points(opts), "labels": list(opts["labels"])}
-               if self.design.response == "rating" else {}),
-            **({"alternatives": opts["alternatives"]} if self.design.response == "nafc" else {}),
-            "rt_reference": self.design.timeline["rt_reference"],
-        }  # fmt: skip
-        if self.assignment is not None:
-            top["Counterbalance"] = self.assignment.sidecar(self.design.counterbalance)
-        if self.design.catch:
-            top["Catch"] = dict(self.design.catch)
-        # descriptions of this module's columns (under their column names)
-        descriptions = responses.DESCRIPTIONS | catch_trials.DESCRIPTIONS | cb.DESCRIPTIONS
-        descriptions["stimuli_by_position"] = (
-            "nafc: the stimulus files from the left (position 1 first), joined by ';'", None)
-        for c in self.columns:
-            if c in descriptions:
-                desc, units = descriptions[c]
-                top[c] = {"Description": desc} | ({"Units": units} if units else {})
-        write_sidecar(self.paths, self.columns, self.design.factors, top)
-
     def answer(self, plan: TrialPlan) -> Answer | None:
         if self.observer is None:
             return None
@@ -430,6 +379,8 @@ class Session:
                      extras: dict | None = None) -> dict:  # fmt: skip
         row = self.row(plan, result, answered_by) | (extras or {})
         self.writer.write_trial(row, result.frames)
+        if self.wide is not None:  # the trial TSV is the record; the CSV follows it
+            self._wide_row(row, save=self.durable)
         if self.staircase is not None and plan.trial.trial_type == "main":
             self.staircase.add(bool(row["correct"]), plan.intensity)
         return row
@@ -440,21 +391,27 @@ class Session:
         The sidecar is written once, at the end (a simulation has nothing to lose).
         """
         self.open()
-        rows = []
-        duration = self.stimset.duration_s() if self.stimset else self.design.stimuli.get(
-            "render", {}).get("duration_s", 2.0)  # fmt: skip
-        if "live" in self.design.stimuli:
-            duration = self.design.stimuli["live"]["duration_s"]
-        presenter = SyntheticPresenter(self.design, duration)
-        for plan in self.pending:
-            if self.staircase is not None:
-                self._staircase_plan(plan)
-            result = presenter.present(plan.trial.index, plan, self.answer(plan))
-            rows.append(self.finish_trial(plan, result, "simulated"))
-        self.writer.close()
-        self.sidecar({"refresh_hz_expected": self.design.display["refresh_hz"],
-                      "refresh_hz_measured": None, "simulated": True, "window": None,
-                      "xvfb": False}, completed=True)  # fmt: skip
+        try:
+            rows = []
+            duration = self.stimset.duration_s() if self.stimset else self.design.stimuli.get(
+                "render", {}).get("duration_s", 2.0)  # fmt: skip
+            if "live" in self.design.stimuli:
+                duration = self.design.stimuli["live"]["duration_s"]
+            presenter = SyntheticPresenter(self.design, duration)
+            presenter.t = self._clock(time.time())
+            self._open_wide(self.design.display["refresh_hz"])
+            for plan in self.pending:
+                if self.staircase is not None:
+                    self._staircase_plan(plan)
+                result = presenter.present(plan.trial.index, plan, self.answer(plan))
+                rows.append(self.finish_trial(plan, result, "simulated"))
+            self.writer.close()
+            self.wide.save()
+            self.sidecar({"refresh_hz_expected": self.design.display["refresh_hz"],
+                          "refresh_hz_measured": None, "simulated": True, "window": None,
+                          "xvfb": False}, completed=True)  # fmt: skip
+        finally:
+            self.close()
         return rows
 
     def run(self, display, xvfb: bool, answered_by: str = "human") -> list[dict]:
@@ -466,6 +423,15 @@ class Session:
             On escape; every trial finished before it is in the files.
         """
         self.open()
+        try:
+            return self._run(display, xvfb, answered_by)
+        finally:
+            self.close()
+
+    def _run(self, display, xvfb: bool, answered_by: str) -> list[dict]:
+        # one clock: shift this run's zero so that its times continue the session's
+        display.t_zero -= self._clock(time.time() - (display.core.getTime() - display.t_zero))
+        self._open_wide(display.refresh.measured_hz)
         d = self.design
         info = {"refresh_hz_measured": display.refresh.measured_hz,
                 "refresh_hz_expected": d.display["refresh_hz"], "vsync": display.refresh.vsync,
