@@ -2,8 +2,10 @@
 
 - ``synergy experiment run DESIGN.toml --participant ID --session N --out DIR
   [--simulate SEED] [--resume] [--window fullscreen|WxH]``
-- ``synergy experiment check DESIGN.toml``: validates, prints the number of trials, the
-  expected duration and any missing stimulus;
+- ``synergy experiment check DESIGN.toml``: validates everything a run needs (the design,
+  its stimulus design, the trial order, every stimulus file: inside its set, checksum,
+  decodes as listed), prints the number of trials and the expected duration; exit 2
+  with one line on the first problem;
 - ``synergy experiment simulate DESIGN.toml --out DIR --participants N [--sessions 1]
   [--seed S] [--set KEY=VALUE ...]``: the same session files, no window (CONTRACTS.md).
 
@@ -13,7 +15,6 @@ Nothing heavy is imported until a command runs (PsychoPy only for ``run``).
 from __future__ import annotations
 
 import argparse
-import re
 from pathlib import Path
 
 from synergy_core.config import option
@@ -23,9 +24,12 @@ SEED = option(0, 2**32 - 1, integer=True)
 
 
 def _window(text: str) -> str:
-    if text == "fullscreen" or re.fullmatch(r"[1-9]\d{2,4}x[1-9]\d{2,4}", text):
+    from experiments.design import window_problem
+
+    problem = window_problem(text)
+    if problem is None:
         return text
-    raise argparse.ArgumentTypeError(f"--window {text!r}: use fullscreen or WIDTHxHEIGHT")
+    raise argparse.ArgumentTypeError(f"--window {problem}")
 
 
 def register(sub) -> None:
@@ -74,11 +78,22 @@ def _load(args):
 
 
 def _check(args) -> int:
-    from experiments.stimset import check_factors, generated_folder, resolve, verify
+    from experiments.stimset import (
+        check_conditions,
+        check_factors,
+        generated_folder,
+        progress,
+        resolve,
+        verify,
+    )
 
     design = _load(args)
     stimset = resolve(design, generate=False)
     check_factors(design, stimset)
+    check_conditions(design, stimset)
+    design.trials("check", "1")  # an order constraint that cannot be met
+    if stimset is not None:
+        verify(stimset, stimset.rows)  # the first problem: one line, exit 2
     n = design.practice_trials + design.n_main_trials()
     print(f"{design.path}: valid ({design.response}, {len(design.conditions())} conditions)")
     print(f"trials: {n} ({design.practice_trials} practice + {design.n_main_trials()} main)")
@@ -90,25 +105,22 @@ def _check(args) -> int:
 
         raw, _ = batch_toml(design)
         duration = float(raw.get("render", {}).get("duration_s", 4.0))
-        print(f"stimuli: not generated yet; the first run renders them into "
-              f"{generated_folder(design)[0]}")  # fmt: skip
+        folder = generated_folder(design)[0]
+        state = progress(folder)
+        if state is None:
+            print(f"stimuli: not generated yet; the first run renders them into {folder}")
+        else:
+            print(f"stimuli: {state[0]} of {state[1]} files rendered (interrupted); the next "
+                  f"run resumes the render in {folder}")  # fmt: skip
     else:
         duration = stimset.duration_s()
-        missing = []
-        for row in stimset.rows:
-            try:
-                verify(stimset, [row])
-            except Exception as err:  # one line per missing or changed file
-                missing.append(str(err))
-        print(f"stimuli: {len(stimset.rows)} files in {stimset.manifest}, "
-              f"{len(missing)} missing or changed")  # fmt: skip
-        for line in missing:
-            print(f"  {line}")
+        print(f"stimuli: {len(stimset.rows)} files in {stimset.manifest}, each inside the "
+              "set, with its checksum and decoding as listed")  # fmt: skip
     if design.response == "2afc" and design.response_opts["layout"] == "sequential":
         duration = 2 * duration + design.response_opts["isi_s"]
     minutes = design.expected_duration_s(duration) / 60.0
     print(f"expected duration: {minutes:.1f} min (1 s per answer assumed, breaks not counted)")
-    return 1 if stimset is not None and missing else 0
+    return 0
 
 
 def _simulate(args) -> int:

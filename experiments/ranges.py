@@ -31,7 +31,7 @@ RANGES: dict[str, tuple] = {
     "timeline.blank_s": (0.0, 600.0, False, False),
     "timeline.feedback_s": (0.0, 600.0, False, False),
     "timeline.response_window_s": (0.0, 3600.0, True, False),
-    "order.max_run_length": (0, 10000, False, True),
+    "order.max_run_length": (1, 10000, False, True),  # leave it out: no limit
     "order.break_every": (0, 100000, False, True),
     "practice.trials": (0, 10000, False, True),
     "blocks.*.repeats": (1, 1000, False, True),

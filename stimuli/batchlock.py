@@ -2,8 +2,9 @@
 
 The lock is a POSIX ``flock`` held for the whole batch; the operating system drops
 it when the process ends however it ends (SIGKILL included), so a lock is never
-stale. The file names the holder's process id and start time, which the refusal
-message repeats. The file is removed when the batch ends.
+stale: the file a killed batch leaves is taken over by the next. The file names the
+holder's process id and start time, which the refusal message (and :func:`holder`)
+repeats. The file is removed when the batch ends.
 """
 
 from __future__ import annotations
@@ -61,4 +62,24 @@ def batch_lock(out_dir: Path) -> Iterator[Path]:
     finally:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(path)
+        os.close(fd)
+
+
+def holder(out_dir: Path) -> str | None:
+    """Who holds the folder's batch lock now (``pid N, started ...``), or None.
+
+    A lock file left by a process that is gone is not held (None).
+    """
+    try:
+        fd = os.open(Path(out_dir) / LOCK_NAME, os.O_RDONLY)
+    except FileNotFoundError:
+        return None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return os.pread(fd, 200, 0).decode(errors="replace").strip() or "another process"
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return None
+    finally:
         os.close(fd)

@@ -4,6 +4,7 @@ real rig, and ``synergy learn`` / ``pipeline`` on a folder of one's own BVH file
 from __future__ import annotations
 
 import json
+import shutil
 from dataclasses import replace
 
 import numpy as np
@@ -165,7 +166,7 @@ def test_experiment_stimuli_learned_on_a_folder_of_own_files(own_folder, tmp_pat
     from experiments.stimset import models_folder, resolve
 
     monkeypatch.setenv("SYNERGY_DATA_DIR", str(tmp_path / "cache"))  # learn and render anew
-    (tmp_path / "mine").symlink_to(own_folder, target_is_directory=True)
+    shutil.copytree(own_folder, tmp_path / "mine")  # inside the design's folder
     path = tmp_path / "own.toml"
     path.write_text(OWN_EXPERIMENT.format(folder="mine"))
     design = load(path)
