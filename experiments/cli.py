@@ -24,7 +24,7 @@ SEED = option(0, 2**32 - 1, integer=True)
 
 
 def _window(text: str) -> str:
-    from experiments.design import window_problem
+    from experiments.ranges import window_problem
 
     problem = window_problem(text)
     if problem is None:

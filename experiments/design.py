@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from experiments.ranges import check_numbers
+from experiments.ranges import check_display, check_fields, check_keys, check_numbers
 from synergy_core import SynergyError
 
 
@@ -83,25 +83,6 @@ KEYS = {
     "staircase": ["left", "right"],
 }
 _LABEL = re.compile(r"^[A-Za-z0-9]+$")
-#: Keys the session itself reads: escape stops it, space goes on from a text screen.
-RESERVED_KEYS = ("escape", "space")
-#: Smallest and largest window side, pixels (``[display] window = "WxH"``).
-WINDOW_PX = (100, 16384)
-
-
-def window_problem(text) -> str | None:
-    """What is wrong with a window spec (``fullscreen`` or ``WIDTHxHEIGHT``), or None."""
-    lo, hi = WINDOW_PX
-    if text == "fullscreen":
-        return None
-    match = re.fullmatch(r"(\d{1,6})x(\d{1,6})", text) if isinstance(text, str) else None
-    if match is None:
-        return f"{text!r}: use fullscreen or WIDTHxHEIGHT, e.g. 1024x768"
-    if not all(lo <= int(v) <= hi for v in match.groups()):
-        return f"{text!r}: width and height must be {lo} to {hi} pixels"
-    return None
-
-
 def fail(path: Path, key: str, problem: str):
     """Raise a :class:`DesignError` naming ``path`` and ``[key]``."""
     raise DesignError(f"{path}: [{key}] {problem}")
@@ -294,7 +275,7 @@ def _response(path: Path, raw: dict, kind: str, factors: dict) -> dict:
     want = 7 if kind == "rating" else 2
     if len(keys) != want:
         fail(path, "response.keys", f"a {kind} response needs {want} keys, got {len(keys)}")
-    _check_keys(path, keys)
+    check_keys(path, keys)
     r["keys"] = keys
     r["method"] = r.get("method", "keys")
     if r["method"] not in ("keys", "slider"):
@@ -302,6 +283,8 @@ def _response(path: Path, raw: dict, kind: str, factors: dict) -> dict:
     if r["method"] == "slider" and kind != "rating":
         fail(path, "response.method", "a slider answers rating designs only")
     r["labels"] = r.get("labels", ["very unnatural", "very natural"])
+    if not isinstance(r["labels"], list) or not all(isinstance(x, str) for x in r["labels"]):
+        fail(path, "response.labels", "must be a list of texts (the slider's end labels)")
     r["question"] = _typed(path, "response.question", r.get("question", ""), str)
     r["layout"] = r.get("layout", "side-by-side")
     if r["layout"] not in ("side-by-side", "sequential"):
@@ -318,20 +301,6 @@ def _response(path: Path, raw: dict, kind: str, factors: dict) -> dict:
             fail(path, "response.target", f"the target level {tl!r} must not be a foil level")
     r["target"] = target
     return r
-
-
-def _check_keys(path: Path, keys: list[str]) -> None:
-    """Response keys are named, distinct and none is a key the session reads itself."""
-    for key in keys:
-        if not key.strip() or key != key.strip():
-            fail(path, "response.keys", f"{key!r} is no key name")
-        if key.lower() in RESERVED_KEYS:
-            fail(path, "response.keys", f"{key!r} is reserved (escape stops the session, "
-                 "space goes on from a text screen); choose another key")  # fmt: skip
-    twice = sorted({k for k in keys if keys.count(k) > 1})
-    if twice:
-        fail(path, "response.keys", f"{', '.join(map(repr, twice))} given more than once; "
-             "each answer needs its own key")  # fmt: skip
 
 
 def _staircase(path: Path, raw: dict, kind: str, factors: dict) -> dict:
@@ -413,6 +382,7 @@ def load(path: str | Path, overrides: dict | None = None) -> ExperimentDesign:
     fields = raw.get("participant", {}).get("fields", {})
     if not isinstance(fields, dict):
         fail(path, "participant.fields", "must be a table of field = default or [choices]")
+    check_fields(path, fields)
     stim = dict(raw.get("stimuli", {}))
     sources = [k for k in ("manifest", "batch", "live") if k in stim]
     if len(sources) != 1:
@@ -428,9 +398,7 @@ def load(path: str | Path, overrides: dict | None = None) -> ExperimentDesign:
     display = _merge(path, raw, "display")
     if display["refresh_hz"] <= 0:
         fail(path, "display.refresh_hz", "must be positive")
-    problem = window_problem(display["window"])
-    if problem:
-        fail(path, "display.window", problem)
+    check_display(path, display)
     timeline = _merge(path, raw, "timeline")
     for key, value in timeline.items():
         if key.endswith("_s") and value < 0:

@@ -5,14 +5,22 @@ type and consistency checks of :func:`experiments.design.load`: a non-finite or 
 number gets one line naming the file, the key and the accepted range. Ranges are what a
 session can sensibly run (a 1e9 s fixation or a 1e300 cm screen is refused); the
 ``[stimuli.render]`` keys take the stimulus designs' ranges (``stimuli.limits``).
+The other checks here are of values a run would otherwise trip over late: the window,
+the display colour, the response keys and the participant dialog's fields.
 """
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 from stimuli.limits import RENDER_RANGES
 from synergy_core.config import RangeError, check
+
+#: Keys the session itself reads: escape stops it, space goes on from a text screen.
+RESERVED_KEYS = ("escape", "space")
+#: Smallest and largest window side, pixels (``[display] window = "WxH"``).
+WINDOW_PX = (100, 16384)
 
 #: Largest seed (TOML integers are signed 64-bit).
 SEED_MAX = 2**63 - 1
@@ -124,3 +132,58 @@ def check_numbers(path: Path, raw: dict) -> None:
             check(value, "", lo, hi, lo_open=lo_open, integer=integer)
         except RangeError as err:
             fail(path, dotted, str(err).lstrip())
+
+
+def window_problem(text) -> str | None:
+    """What is wrong with a window spec (``fullscreen`` or ``WIDTHxHEIGHT``), or None."""
+    lo, hi = WINDOW_PX
+    if text == "fullscreen":
+        return None
+    match = re.fullmatch(r"(\d{1,6})x(\d{1,6})", text) if isinstance(text, str) else None
+    if match is None:
+        return f"{text!r}: use fullscreen or WIDTHxHEIGHT, e.g. 1024x768"
+    if not all(lo <= int(v) <= hi for v in match.groups()):
+        return f"{text!r}: width and height must be {lo} to {hi} pixels"
+    return None
+
+
+def check_display(path: Path, display: dict) -> None:
+    """``[display] window`` and ``color`` (after the defaults are merged in)."""
+    from experiments.design import fail
+
+    color = display["color"]
+    if len(color) != 3 or not all(isinstance(c, int | float) and not isinstance(c, bool)
+                                  for c in color):  # fmt: skip
+        fail(path, "display.color", f"must be three numbers -1..1 (red, green, blue), "
+             f"got {color!r}")  # fmt: skip
+    problem = window_problem(display["window"])
+    if problem:
+        fail(path, "display.window", problem)
+
+
+def check_keys(path: Path, keys: list[str]) -> None:
+    """Response keys are named, distinct and none is a key the session reads itself."""
+    from experiments.design import fail
+
+    for key in keys:
+        if not key.strip() or key != key.strip():
+            fail(path, "response.keys", f"{key!r} is no key name")
+        if key.lower() in RESERVED_KEYS:
+            fail(path, "response.keys", f"{key!r} is reserved (escape stops the session, "
+                 "space goes on from a text screen); choose another key")  # fmt: skip
+    twice = sorted({k for k in keys if keys.count(k) > 1})
+    if twice:
+        fail(path, "response.keys", f"{', '.join(map(repr, twice))} given more than once; "
+             "each answer needs its own key")  # fmt: skip
+
+
+def check_fields(path: Path, fields: dict) -> None:
+    """``[participant] fields``: each a default value or a non-empty list of choices."""
+    from experiments.design import fail
+
+    scalar = (str, int, float, bool)
+    for key, value in fields.items():
+        if not (isinstance(value, scalar) or isinstance(value, list) and value
+                and all(isinstance(v, scalar) for v in value)):  # fmt: skip
+            fail(path, f"participant.fields.{key}", "must be a default value or a non-empty "
+                 f"list of choices, got {value!r}")  # fmt: skip
