@@ -8,8 +8,9 @@ its first trial, every file the design uses is checked by :func:`check_row`:
 - it exists and has the manifest's SHA-256;
 - it decodes as a video of the listed frame count and rate (and of the size of the
   set's render settings, or of ``width`` / ``height`` columns when the manifest has
-  them). Decoding is bounded: ffmpeg is stopped after one frame more than listed, and
-  whatever ffmpeg prints is reduced to its last line.
+  them). Decoding is bounded: ffmpeg stops one frame after the listed count, on the
+  first decoding error or at a time limit, and whatever it prints is reduced to its
+  last line.
 
 A decoded file is remembered by path and SHA-256 for the rest of the process, so the
 per-trial checks of a session only hash the file again.
@@ -18,6 +19,7 @@ per-trial checks of a session only hash the file again.
 from __future__ import annotations
 
 import os
+import subprocess
 from pathlib import Path
 
 from synergy_core import SynergyError
@@ -32,6 +34,9 @@ class StimulusError(SynergyError, RuntimeError):
 _DECODED: set[tuple[str, str]] = set()
 #: Largest difference between a listed and a decoded frame rate (ffmpeg prints two decimals).
 FPS_TOLERANCE = 0.006
+#: Time limit of decoding one video: this many seconds plus so many per listed frame.
+DECODE_TIMEOUT_S = 60.0
+DECODE_S_PER_FRAME = 0.05
 
 
 def inside(root: Path, name: str, where: str) -> Path:
@@ -75,29 +80,39 @@ def _ffmpeg_line(err: BaseException) -> str:
     return text[:200]
 
 
-def _decode_mp4(path: Path, frames: float | None, size: tuple | None) -> tuple[int, float]:
-    """Frame count (at most ``frames + 1``) and rate of a video file, decoded by ffmpeg."""
+def _decode_mp4(path: Path, frames: float | None) -> tuple[int, float, tuple]:
+    """Frame count (at most ``frames + 1``), rate and size of a video file, decoded by ffmpeg.
+
+    The header (size, rate) is read by imageio-ffmpeg; the frames are then decoded by
+    ffmpeg into nothing (no pixels piped), stopping on the first decoding error or one
+    frame after the listed count, under a time limit.
+    """
     from synergy_core.errors import require
 
     iio_ffmpeg = require("imageio_ffmpeg", "render", "Checking stimulus videos")
     reader = iio_ffmpeg.read_frames(str(path), pix_fmt="gray", bits_per_pixel=8)
-    n = 0
     try:
         meta = next(reader)
-        w, h = meta["size"]
-        if size is not None and (w, h) != size:
-            raise StimulusError(f"{path}: decodes at {w}x{h}, the set lists {size[0]}x{size[1]}")
-        limit = None if frames is None else int(frames) + 1
-        for _ in reader:
-            n += 1
-            if limit is not None and n >= limit:
-                break
     finally:
         reader.close()  # stops ffmpeg
-    return n, float(meta["fps"])
+    limit = ["-frames:v", str(int(frames) + 1)] if frames is not None else []
+    cmd = [iio_ffmpeg.get_ffmpeg_exe(), "-nostdin", "-v", "error", "-xerror", "-i", str(path),
+           "-map", "0:v:0", *limit, "-vf", "null", "-f", "null", "-progress", "pipe:1", "-"]
+    timeout = DECODE_TIMEOUT_S + DECODE_S_PER_FRAME * (frames or 0)
+    try:
+        done = subprocess.run(cmd, capture_output=True, text=True, errors="replace",
+                              timeout=timeout)  # fmt: skip
+    except subprocess.TimeoutExpired:
+        raise StimulusError(f"{path}: did not decode within {timeout:.0f} s") from None
+    if done.returncode != 0:
+        raise RuntimeError(done.stderr)
+    counts = [ln.split("=", 1)[1] for ln in done.stdout.splitlines() if ln.startswith("frame=")]
+    if not counts or not counts[-1].strip().isdigit():
+        raise RuntimeError("no frame count in ffmpeg's progress")
+    return int(counts[-1]), float(meta["fps"]), tuple(meta["size"])
 
 
-def _decode_png(path: Path, size: tuple | None) -> tuple[int, float | None]:
+def _decode_png(path: Path) -> tuple[int, float | None, tuple]:
     from PIL import Image, UnidentifiedImageError
 
     files = sorted(path.glob("frame_*.png"))
@@ -109,10 +124,7 @@ def _decode_png(path: Path, size: tuple | None) -> tuple[int, float | None]:
             got = im.size
     except (OSError, UnidentifiedImageError) as err:
         raise StimulusError(f"{files[0]}: does not decode as an image ({err})") from None
-    if size is not None and got != size:
-        raise StimulusError(f"{path}: frames are {got[0]}x{got[1]}, the set lists "
-                            f"{size[0]}x{size[1]}")  # fmt: skip
-    return len(files), None
+    return len(files), None, got
 
 
 def check_video(path: Path, row: dict, where: str, size: tuple | None = None) -> None:
@@ -139,20 +151,23 @@ def check_video(path: Path, row: dict, where: str, size: tuple | None = None) ->
     if w is not None and h is not None:
         size = (int(w), int(h))
     if path.is_dir():
-        n, rate = _decode_png(path, size)
+        n, rate, got = _decode_png(path)
     else:
         try:
-            n, rate = _decode_mp4(path, frames, size)
+            n, rate, got = _decode_mp4(path, frames)
         except StimulusError:
             raise
         except (OSError, RuntimeError, ValueError, KeyError, StopIteration) as err:
             raise StimulusError(
                 f"{where}: {path} does not decode as a video (ffmpeg: {_ffmpeg_line(err)})"
             ) from None
+    if size is not None and got != size:
+        raise StimulusError(f"{where}: {path} decodes at {got[0]}x{got[1]}, the set lists "
+                            f"{size[0]}x{size[1]}")  # fmt: skip
     if n == 0:
         raise StimulusError(f"{where}: {path} decodes to no frame")
     if frames is not None and n != int(frames):
-        more = "more than " if n > frames else ""
+        more = "at least " if n > frames else ""
         raise StimulusError(f"{where}: {path} decodes to {more}{n} frames, the manifest "
                             f"lists {int(frames)}")  # fmt: skip
     if fps is not None and rate is not None and abs(rate - fps) > FPS_TOLERANCE:

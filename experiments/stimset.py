@@ -200,9 +200,14 @@ def dataset_of(design: ExperimentDesign) -> str:
     if isinstance(name, str) and name in registry():
         return name
     own = _inside(design, "stimuli.dataset", name, "a folder of one's own motion files")
-    if not own.exists():
+    from synergy_core.io.readers import MARKER_SUFFIXES, MOTION_SUFFIXES
+
+    suffixes = MOTION_SUFFIXES | MARKER_SUFFIXES
+    files = [own] if own.is_file() else list(own.rglob("*")) if own.is_dir() else []
+    if not any(p.suffix.lower() in suffixes and p.is_file() for p in files):
         fail(design.path, "stimuli.dataset", f"{name!r} is neither a dataset "
-             f"({', '.join(sorted(registry()))}) nor a folder or file of motion files")
+             f"({', '.join(sorted(registry()))}) nor a folder or file of motion files "
+             f"({', '.join(sorted(suffixes))})")  # fmt: skip
     return str(own)
 
 

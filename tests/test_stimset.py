@@ -214,6 +214,7 @@ NATURALNESS = ROOT / "experiments" / "naturalness-rating.toml"
      "[stimuli.styles.walker/0walk_forward] 'walks/nothing.bvh' is neither a dataset clip"),
     ('stimuli.styles={"walker/0walk_forward"="deepmimic:walker/nothing"}',
      "dataset 'deepmimic' has no clip 'walker/nothing'"),
+    ('stimuli.dataset="empty"', "[stimuli.dataset] 'empty' is neither a dataset"),
     ('display.window="big"', "[display.window] 'big': use fullscreen or WIDTHxHEIGHT"),
     ('display.window="20x20"', "[display.window] '20x20': width and height must be"),
     ('response.keys=["1","1","1","1","1","1","1"]', "[response.keys] '1' given more than once"),
@@ -231,6 +232,7 @@ def test_hostile_design_values_are_refused_by_check(tmp_path, capsys, setting, m
     design.write_text(NATURALNESS.read_text())
     (tmp_path / "passwd.toml").symlink_to("/etc/passwd")
     (tmp_path / "notes.toml").write_text("not = toml = at all\n")
+    (tmp_path / "empty").mkdir()
     proc = synergy("experiment", "check", design, "--set", setting, timeout=120)
     assert proc.returncode == 2, proc.stdout
     assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
