@@ -19,6 +19,7 @@ per-trial checks of a session only hash the file again.
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 from pathlib import Path
 
@@ -83,20 +84,15 @@ def _ffmpeg_line(err: BaseException) -> str:
 def _decode_mp4(path: Path, frames: float | None) -> tuple[int, float, tuple]:
     """Frame count (at most ``frames + 1``), rate and size of a video file, decoded by ffmpeg.
 
-    The header (size, rate) is read by imageio-ffmpeg; the frames are then decoded by
-    ffmpeg into nothing (no pixels piped), stopping on the first decoding error or one
-    frame after the listed count, under a time limit.
+    One ffmpeg run decodes the first video stream into nothing (no pixels piped),
+    stopping on the first decoding error or one frame after the listed count, under a
+    time limit; size and rate are read from its description of the input stream.
     """
     from synergy_core.errors import require
 
     iio_ffmpeg = require("imageio_ffmpeg", "render", "Checking stimulus videos")
-    reader = iio_ffmpeg.read_frames(str(path), pix_fmt="gray", bits_per_pixel=8)
-    try:
-        meta = next(reader)
-    finally:
-        reader.close()  # stops ffmpeg
     limit = ["-frames:v", str(int(frames) + 1)] if frames is not None else []
-    cmd = [iio_ffmpeg.get_ffmpeg_exe(), "-nostdin", "-v", "error", "-xerror", "-i", str(path),
+    cmd = [iio_ffmpeg.get_ffmpeg_exe(), "-nostdin", "-hide_banner", "-xerror", "-i", str(path),
            "-map", "0:v:0", *limit, "-vf", "null", "-f", "null", "-progress", "pipe:1", "-"]
     timeout = DECODE_TIMEOUT_S + DECODE_S_PER_FRAME * (frames or 0)
     try:
@@ -106,10 +102,14 @@ def _decode_mp4(path: Path, frames: float | None) -> tuple[int, float, tuple]:
         raise StimulusError(f"{path}: did not decode within {timeout:.0f} s") from None
     if done.returncode != 0:
         raise RuntimeError(done.stderr)
+    header = done.stderr.split("Stream mapping:", 1)[0]
+    stream = re.search(r"Stream #0:\d+.*?: Video: (.*)", header)
+    size = stream and re.search(r"(?:^|, )(\d{1,6})x(\d{1,6})\b", stream.group(1))
+    rate = stream and re.search(r", ([\d.]+) (?:fps|tbr)\b", stream.group(1))
     counts = [ln.split("=", 1)[1] for ln in done.stdout.splitlines() if ln.startswith("frame=")]
-    if not counts or not counts[-1].strip().isdigit():
-        raise RuntimeError("no frame count in ffmpeg's progress")
-    return int(counts[-1]), float(meta["fps"]), tuple(meta["size"])
+    if not (size and rate and counts and counts[-1].strip().isdigit()):
+        raise RuntimeError("ffmpeg describes no video stream with a size, a rate and frames")
+    return int(counts[-1]), float(rate.group(1)), (int(size.group(1)), int(size.group(2)))
 
 
 def _decode_png(path: Path) -> tuple[int, float | None, tuple]:
@@ -157,7 +157,7 @@ def check_video(path: Path, row: dict, where: str, size: tuple | None = None) ->
             n, rate, got = _decode_mp4(path, frames)
         except StimulusError:
             raise
-        except (OSError, RuntimeError, ValueError, KeyError, StopIteration) as err:
+        except (OSError, RuntimeError, ValueError) as err:
             raise StimulusError(
                 f"{where}: {path} does not decode as a video (ffmpeg: {_ffmpeg_line(err)})"
             ) from None
