@@ -95,6 +95,8 @@ def test_render_stopped_in_the_first_run_resumes_in_the_next(tmp_path, xvfb_disp
     done = len(_manifest_rows(manifest))
     assert first.returncode == (130 if stop == signal.SIGTERM else -signal.SIGKILL), err
     assert 1 <= done < 12, "the render was not interrupted"
+    kept = {r["path"]: (r["sha256"], (folder / r["path"]).stat().st_mtime_ns)
+            for r in _manifest_rows(manifest)}  # fmt: skip
     # the render's own process is gone with the run, and with it the lock (a file may stay)
     deadline = time.monotonic() + 90
     while holder(folder) is not None and time.monotonic() < deadline:
@@ -111,6 +113,9 @@ def test_render_stopped_in_the_first_run_resumes_in_the_next(tmp_path, xvfb_disp
     rows = _manifest_rows(manifest)
     assert len(rows) == 12 and len({r["path"] for r in rows}) == 12
     assert not list(folder.glob(".*.mp4.*"))  # no temporaries left
+    for r in rows:  # the files finished before the stop were kept, not rendered again
+        if r["path"] in kept:
+            assert (r["sha256"], (folder / r["path"]).stat().st_mtime_ns) == kept[r["path"]]
     tsv = next((tmp_path / "data" / "sub-01" / "ses-1" / "beh").glob("*_beh.tsv"))
     trials = read_tsv(tsv)
     assert [int(t["trial"]) for t in trials] == [1, 2]
