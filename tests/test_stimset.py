@@ -4,6 +4,7 @@
   there (SIGTERM, or SIGKILL of the run) leaves a partial manifest, which the next run
   resumes with the batch's own resume before the session runs (real processes, a private
   cache, a 12-file set of 64x48 point-light clips).
+- A run whose set another process is rendering waits for it, then renders what is left.
 - A manifest row leading outside its set (``../../../../etc/passwd`` with a matching
   checksum, or a symlink out) and a non-video with a matching checksum are refused by
   ``synergy experiment check`` and ``run`` (exit 2, one line) before any trial.
@@ -141,6 +142,42 @@ def test_a_lock_of_a_dead_batch_is_taken_over(tmp_path):
     with batch_lock(tmp_path):
         assert holder(tmp_path).startswith(f"pid {os.getpid()}, started ")
     assert not (tmp_path / LOCK_NAME).exists()
+
+
+def test_a_run_waits_for_the_batch_that_renders_its_set(tmp_path, xvfb_display, monkeypatch):  # noqa: F811
+    from experiments.design import load
+    from experiments.stimset import generated_folder
+
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    (cache / "deepmimic").symlink_to(cache_dir() / "deepmimic", target_is_directory=True)
+    monkeypatch.setenv("SYNERGY_DATA_DIR", str(cache))
+    design = tmp_path / "tiny.toml"
+    design.write_text(TINY)
+    folder = generated_folder(load(design))[0]
+    folder.mkdir(parents=True)
+    code = ("import sys, time; from pathlib import Path; from stimuli.batchlock import "
+            "batch_lock\nwith batch_lock(Path(sys.argv[1])):\n print('held', flush=True); "
+            "time.sleep(600)")  # fmt: skip
+    other = subprocess.Popen([sys.executable, "-c", code, str(folder)], cwd=ROOT,
+                             stdout=subprocess.PIPE, text=True)  # fmt: skip
+    run = subprocess.Popen([*SYNERGY, "experiment", "run", str(design), "--participant", "01",
+                            "--out", str(tmp_path / "data"), "--simulate", "4"], cwd=ROOT,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        assert other.stdout.readline().strip() == "held"
+        line = run.stdout.readline()
+        assert line.startswith(f"waiting for the batch that renders into {folder} (pid "
+                               f"{other.pid}, started "), line  # fmt: skip
+        time.sleep(1.0)
+        assert run.poll() is None and not (folder / "manifest.csv").exists()  # it waits
+    finally:
+        other.kill()
+        other.wait()
+    out, err = run.communicate(timeout=600)
+    assert run.returncode == 0, err[-3000:]
+    assert len(_manifest_rows(folder / "manifest.csv")) == 12
+    assert "2 trials run" in out
 
 
 @pytest.fixture
