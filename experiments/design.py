@@ -49,7 +49,8 @@ import numpy as np
 from experiments import catch as catch_trials
 from experiments import conditions as conditions_file
 from experiments import counterbalance as cb
-from experiments.ranges import check_numbers
+from experiments.ranges import check_display, check_fields, check_numbers
+from experiments.ranges import check_keys as check_key_names
 from synergy_core import SynergyError
 
 
@@ -354,8 +355,13 @@ def _response(path: Path, raw: dict, kind: str, factors: dict) -> dict:
     from experiments.responses import check_keys
 
     r = dict(raw.get("response", {}))
+    keys = r.get("keys")
+    if isinstance(keys, list) and all(isinstance(k, str) for k in keys):
+        check_key_names(path, keys)  # named, distinct, not reserved by the session
     check_keys(path, r, kind)
     r["labels"] = r.get("labels", ["very unnatural", "very natural"])
+    if not isinstance(r["labels"], list) or not all(isinstance(x, str) for x in r["labels"]):
+        fail(path, "response.labels", "must be a list of texts (the slider's end labels)")
     r["question"] = _typed(path, "response.question", r.get("question", ""), str)
     r["layout"] = r.get("layout", "side-by-side")
     if r["layout"] not in ("side-by-side", "sequential"):
@@ -457,6 +463,7 @@ def load(path: str | Path, overrides: dict | None = None) -> ExperimentDesign:
     fields = raw.get("participant", {}).get("fields", {})
     if not isinstance(fields, dict):
         fail(path, "participant.fields", "must be a table of field = default or [choices]")
+    check_fields(path, fields)
     stim = dict(raw.get("stimuli", {}))
     sources = [k for k in ("manifest", "batch", "live") if k in stim]
     if len(sources) != 1:
@@ -472,6 +479,7 @@ def load(path: str | Path, overrides: dict | None = None) -> ExperimentDesign:
     display = _merge(path, raw, "display")
     if display["refresh_hz"] <= 0:
         fail(path, "display.refresh_hz", "must be positive")
+    check_display(path, display)
     timeline = _merge(path, raw, "timeline")
     for key, value in timeline.items():
         if key.endswith("_s") and value < 0:

@@ -56,7 +56,7 @@ def check_stairs(path: Path, s: dict) -> None:
                 fail(path, f"staircase.stairs.{i}.{key}",
                      f"unknown key; keys are {', '.join(STAIR_KEYS)}")  # fmt: skip
         label = _typed(path, f"staircase.stairs.{i}.label", st.get("label", f"s{i + 1}"), str)
-        if not _LABEL.match(label):
+        if not _LABEL.fullmatch(label):
             fail(path, f"staircase.stairs.{i}.label", f"{label!r}: letters and digits only")
         entry = {"label": label}
         for key, kind in (("start", float), ("n_up", int), ("n_down", int), ("n_trials", int)):
