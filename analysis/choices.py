@@ -5,11 +5,15 @@ fitted by psignifit's Bayesian grid (2AFC: g = 0.5), per participant and pooled,
 95 % credible intervals. psignifit's ``threshold`` is where F = 0.5 (= a) and its
 ``width`` the distance from F = 0.05 to F = 0.95, so ``b = width / (2 F^-1(0.95))``.
 
-Signal detection for yes/no ("recorded or synthesised?", signal = recorded):
-``d' = z(H) - z(F)``, ``c = -(z(H) + z(F)) / 2`` with the log-linear correction
-``H = (hits + 0.5) / (signal trials + 1)`` (same for F). For 2AFC the proportion
-correct gives ``d' = sqrt(2) z(pc)``. Indistinguishable from motion capture: the
-interval of d' holds 0 (of pc, holds 0.5).
+Signal detection (yes/no: signal = the design's target level, e.g. recorded or
+coupling above the bound): ``d' = z(H) - z(F)``, ``c = -(z(H) + z(F)) / 2`` with the
+log-linear correction ``H = (hits + 0.5) / (signal trials + 1)`` (same for F). 2AFC:
+``d' = sqrt(2) z(pc')`` with the same correction ``pc' = (correct + 0.5) / (trials + 1)``
+(column ``pc_loglinear``; ``pc`` is the raw proportion). Each split (``all``, the foil
+levels, the levels of a factor) is summarised two ways, both named in every table and
+sentence: ``pooled`` = the counts of every participant summed, then d' and pc (delta /
+Wilson intervals); ``mean`` = the mean of the per-participant values with a t interval.
+:func:`detection_result` words the verdict from the design's own question.
 """
 
 from __future__ import annotations
@@ -25,8 +29,12 @@ from analysis.errors import AnalysisError
 PSYCHOMETRIC_COLUMNS = ["participant", "condition", "threshold", "slope", "ci_low", "ci_high",
                         "b", "b_ci_low", "b_ci_high", "lapse", "n_trials"]  # fmt: skip
 DETECTION_COLUMNS = ["participant", "condition", "dprime", "criterion", "pc", "ci_low",
-                     "ci_high", "pc_ci_low", "pc_ci_high", "n_trials", "task"]  # fmt: skip
+                     "ci_high", "pc_ci_low", "pc_ci_high", "n_trials", "task", "split",
+                     "pc_loglinear", "n_correct", "hits", "n_signal", "false_alarms",
+                     "n_noise"]  # fmt: skip
 POOLED = "pooled"
+#: The per-participant mean row of :func:`detection` (``POOLED`` sums the counts).
+MEAN = "mean"
 _YES = {"yes", "y", "recorded", "1"}
 _SIGMOIDS = {"logistic": "logistic", "normal": "norm", "norm": "norm"}
 
@@ -170,116 +178,203 @@ def _signal(rows: pd.DataFrame, target: tuple[str, str] | None) -> pd.Series:
     return yes == (rows["correct"] == 1)
 
 
-def _pooled(values: pd.Series, chance: float) -> tuple[float, float, float]:
-    """Mean over participants with its 95 % t interval (pingouin one-sample t-test)."""
-    import pingouin as pg
-
+def _pooled(values: pd.Series, chance: float) -> dict:
+    """Mean over participants, its 95 % t interval and the one-sample t-test against
+    ``chance`` (scipy; pingouin rounds its interval to 2 decimals):
+    ``mean, ci_low, ci_high, t, df, p, n``."""
     v = values.dropna().to_numpy(dtype=float)
+    out = {"mean": float(v.mean()) if len(v) else float("nan"), "ci_low": float("nan"),
+           "ci_high": float("nan"), "t": float("nan"), "df": len(v) - 1, "p": float("nan"),
+           "n": len(v)}
     if len(v) < 2 or np.ptp(v) == 0:
-        m = float(v.mean()) if len(v) else float("nan")
-        return m, float("nan"), float("nan")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        res = pg.ttest(v, chance)
-    lo, hi = res["CI95"].iloc[0] if "CI95" in res.columns else res["CI95%"].iloc[0]
-    return float(v.mean()), float(lo), float(hi)
+        return out
+    se = float(v.std(ddof=1) / np.sqrt(len(v)))
+    half = float(stats.t.ppf(0.975, len(v) - 1)) * se
+    res = stats.ttest_1samp(v, chance)
+    out.update(ci_low=out["mean"] - half, ci_high=out["mean"] + half,
+               t=float(res.statistic), p=float(res.pvalue))
+    return out
 
 
-def detection(data: pd.DataFrame, target: tuple[str, str] | None = None) -> pd.DataFrame:
-    """d', criterion and proportion correct per participant and pooled.
+def _splits(rows: pd.DataFrame, task: str, target: tuple[str, str] | None,
+            factor: str | None, factors: list[str]) -> tuple[list, list[str]]:  # fmt: skip
+    """``(split, level, mask)`` of the trials to summarise, and warnings.
 
-    Yes/no trials: signal = the target level (recorded); per foil level of the target
-    factor and ``all`` foils together. 2AFC trials: proportion correct and
-    ``d' = sqrt(2) z(pc)`` per foil level and ``all``. The pooled row
-    (``participant == "pooled"``) is the mean over participants with a t interval;
-    per participant the interval of d' is the delta-method one (yes/no) or the
-    Wilson interval of pc transformed (2AFC).
+    ``all`` trials; the foil levels of the target factor (when there are two or more);
+    the levels of ``factor`` (else of every design factor with >= 2 levels present).
+    A yes/no split by a non-target factor keeps both signal and noise trials of a level.
+    """
+    out = [("all", "all", pd.Series(True, index=rows.index))]
+    notes = []
+    tf = target[0] if target is not None and target[0] in rows.columns else None
+    names = [factor] if factor is not None else [f for f in factors if f in rows.columns]
+    for name in names:
+        if name not in rows.columns:
+            notes.append(f"--factor {name!r}: not a column of the {task} trials; not split")
+            continue
+        col = rows[name].astype(str)
+        if name == tf:
+            foils = [lv for lv in dict.fromkeys(col[~rows["_signal"]])] if task == "yesno" \
+                else list(dict.fromkeys(col))
+            if len(foils) < 2:
+                if factor is not None:
+                    notes.append(f"--factor {name!r}: the target factor has one foil level "
+                                 f"({', '.join(foils)}); its split is the 'all' row")
+                continue
+            for lv in _ordered(rows[name], foils):
+                sel = (rows["_signal"] | (col == lv)) if task == "yesno" else col == lv
+                out.append((name, lv, sel))
+            continue
+        levels = list(dict.fromkeys(col))
+        if len(levels) < 2:
+            if factor is not None:
+                notes.append(f"--factor {name!r}: one level ({levels[0]}) among the {task} "
+                             "trials; not split")
+            continue
+        out += [(name, lv, col == lv) for lv in _ordered(rows[name], levels)]
+    return out, notes
+
+
+def _ordered(column: pd.Series, levels: list[str]) -> list[str]:
+    """``levels`` in the design's order (categorical) where known."""
+    cats = [str(c) for c in getattr(column, "cat", None).categories] if hasattr(
+        column, "cat") else []
+    return [c for c in cats if c in levels] + [lv for lv in levels if lv not in cats]
+
+
+def _participant_row(g: pd.DataFrame, task: str) -> dict:
+    """Counts, d', criterion and pc of one participant's (or the pooled) trials."""
+    if task == "yesno":
+        s, n = g[g["_signal"]], g[~g["_signal"]]
+        hits, fa = int(s["_yes"].sum()), int(n["_yes"].sum())
+        k = int((g["_yes"] == g["_signal"]).sum())
+        res = sdt(hits, len(s), fa, len(n)) if len(s) and len(n) else {
+            "dprime": float("nan"), "criterion": float("nan"), "ci_low": float("nan"),
+            "ci_high": float("nan")}
+        counts = {"hits": hits, "n_signal": len(s), "false_alarms": fa, "n_noise": len(n)}
+    else:
+        k, n_t = int(g["correct"].sum()), len(g)
+        lo, hi = _wilson(k, n_t)
+        d = _dprime_2afc([_loglinear(k, n_t), lo, hi], n_t)
+        res = {"dprime": float(d[0]), "criterion": float("nan"), "ci_low": float(d[1]),
+               "ci_high": float(d[2])}
+        counts = {"hits": np.nan, "n_signal": np.nan, "false_alarms": np.nan, "n_noise": np.nan}
+    lo, hi = _wilson(k, len(g))
+    return {**res, "pc": k / len(g), "pc_ci_low": lo, "pc_ci_high": hi, "n_trials": len(g),
+            "task": task, "pc_loglinear": _loglinear(k, len(g)), "n_correct": k, **counts}
+
+
+def detection(data: pd.DataFrame, target: tuple[str, str] | None = None,
+              factor: str | None = None, factors: list[str] | None = None,
+              notes: list[str] | None = None) -> pd.DataFrame:  # fmt: skip
+    """d', criterion and proportion correct per participant, pooled counts and mean.
+
+    Parameters
+    ----------
+    data : DataFrame
+        Kept trials (yes/no and/or 2AFC).
+    target : (factor, level), optional
+        The design's target (yes/no: the signal level; 2AFC: the target factor, whose
+        column holds the trial's foil).
+    factor : str, optional
+        Split by this factor's levels only (``--factor``); default: every factor of
+        ``factors`` with two or more levels present.
+    factors : list of str, optional
+        The design's factors (default: none but the target's).
+    notes : list, optional
+        Receives one-line warnings (a requested split that cannot be made).
 
     Returns
     -------
     DataFrame
-        :data:`DETECTION_COLUMNS`.
+        :data:`DETECTION_COLUMNS`; ``participant`` is the ID, :data:`POOLED` (counts
+        summed) or :data:`MEAN` (mean of the participants, t interval); ``split`` the
+        factor (``all`` for every trial) and ``condition`` its level.
     """
-    out = []
+    out: list[dict] = []
+    factors = list(factors or ([target[0]] if target else []))
     yesno = data[data["response_kind"] == "yesno"].dropna(subset=["response"])
-    if not yesno.empty:
-        yesno = yesno.assign(_signal=_signal(yesno, target).to_numpy(),
-                             _yes=yesno["response"].astype(str).str.lower().isin(_YES))
-        if not yesno["_signal"].any() or yesno["_signal"].all():
-            raise AnalysisError("yes/no trials need both signal (recorded) and noise trials")
-        foils = {"all": ~yesno["_signal"]}
-        if target is not None and target[0] in yesno.columns:
-            for lv in yesno.loc[~yesno["_signal"], target[0]].astype(str).unique():
-                foils[lv] = yesno[target[0]].astype(str) == lv
-        for cond, noise_mask in foils.items():
-            sel = yesno[yesno["_signal"] | noise_mask]
-            per = []
-            for participant, g in sel.groupby("participant", observed=True):
-                s, n = g[g["_signal"]], g[~g["_signal"]]
-                res = sdt(int(s["_yes"].sum()), len(s), int(n["_yes"].sum()), len(n))
-                k = int((g["_yes"] == g["_signal"]).sum())
-                lo, hi = _wilson(k, len(g))
-                per.append({"participant": str(participant), "condition": cond, **res,
-                            "pc": k / len(g), "pc_ci_low": lo, "pc_ci_high": hi,
-                            "n_trials": len(g), "task": "yesno"})
-            out += per + _pool_rows(per, cond, "yesno", criterion=True)
     forced = choice_trials(data[data["response_kind"] == "2afc"])
-    if not forced.empty:
-        factor = target[0] if target is not None and target[0] in forced.columns else None
-        conds = {"all": forced}
-        if factor is not None:
-            conds.update({str(c): g for c, g in forced.groupby(factor, observed=True)})
-        for cond, sel in conds.items():
-            per = []
-            for participant, g in sel.groupby("participant", observed=True):
-                k, n = int(g["correct"].sum()), len(g)
-                lo, hi = _wilson(k, n)
-                d = _dprime_2afc([_loglinear(k, n), lo, hi], n)
-                per.append({"participant": str(participant), "condition": cond,
-                            "dprime": float(d[0]), "criterion": float("nan"), "pc": k / n,
-                            "ci_low": float(d[1]), "ci_high": float(d[2]), "pc_ci_low": lo,
-                            "pc_ci_high": hi, "n_trials": n, "task": "2afc"})
-            out += per + _pool_rows(per, cond, "2afc", criterion=False)
+    for task, rows in (("yesno", yesno), ("2afc", forced)):
+        if rows.empty:
+            continue
+        if task == "yesno":
+            rows = rows.assign(_signal=_signal(rows, target).to_numpy(),
+                               _yes=rows["response"].astype(str).str.lower().isin(_YES))
+            if not rows["_signal"].any() or rows["_signal"].all():
+                raise AnalysisError("yes/no trials need both signal (target) and noise trials")
+        else:
+            rows = rows.assign(_signal=True)
+        splits, warn = _splits(rows, task, target, factor, factors)
+        if notes is not None:
+            notes += warn
+        for split, level, mask in splits:
+            sel = rows[mask.to_numpy()]
+            per = [{"participant": str(p), "condition": level, "split": split,
+                    **_participant_row(g, task)}
+                   for p, g in sel.groupby("participant", observed=True)]
+            out += per
+            if len(per) > 1:
+                out.append({"participant": POOLED, "condition": level, "split": split,
+                            **_participant_row(sel, task)})
+                out.append(_mean_row(per, level, split, task))
     if not out:
         raise AnalysisError("no yes/no or forced-choice trials in these sessions")
     return pd.DataFrame(out, columns=DETECTION_COLUMNS)
 
 
-def _pool_rows(per: list[dict], cond: str, task: str, criterion: bool) -> list[dict]:
-    """The pooled row: means over participants with t intervals (clipped to what a
-    proportion can be); when every participant has the same value, the Wilson interval
-    of the summed counts (and, in 2AFC, its d' transform)."""
-    if len(per) < 2:
-        return []
+def _mean_row(per: list[dict], level: str, split: str, task: str) -> dict:
+    """The :data:`MEAN` row: means over participants with t intervals (pc clipped to
+    0..1); n/a intervals when every participant has the same value."""
     t = pd.DataFrame(per)
-    d, dlo, dhi = _pooled(t["dprime"], 0.0)
-    pc, plo, phi = _pooled(t["pc"], 0.5)
-    if not np.isfinite(plo):
-        k, n = float((t["pc"] * t["n_trials"]).sum()), float(t["n_trials"].sum())
-        plo, phi = _wilson(k, n)
-        if task == "2afc":
-            dlo, dhi = (float(v) for v in _dprime_2afc([plo, phi], n))
-    plo, phi = max(plo, 0.0), min(phi, 1.0)
-    return [{"participant": POOLED, "condition": cond, "dprime": d,
-             "criterion": float(t["criterion"].mean()) if criterion else float("nan"),
-             "pc": pc, "ci_low": dlo, "ci_high": dhi, "pc_ci_low": plo, "pc_ci_high": phi,
-             "n_trials": int(t["n_trials"].sum()), "task": task}]
+    d, pc = _pooled(t["dprime"], 0.0), _pooled(t["pc"], 0.5)
+    return {"participant": MEAN, "condition": level, "split": split, "dprime": d["mean"],
+            "criterion": float(t["criterion"].mean()) if task == "yesno" else float("nan"),
+            "pc": pc["mean"], "ci_low": d["ci_low"], "ci_high": d["ci_high"],
+            "pc_ci_low": max(pc["ci_low"], 0.0) if np.isfinite(pc["ci_low"]) else np.nan,
+            "pc_ci_high": min(pc["ci_high"], 1.0) if np.isfinite(pc["ci_high"]) else np.nan,
+            "n_trials": int(t["n_trials"].sum()), "task": task,
+            "pc_loglinear": float(t["pc_loglinear"].mean()), "n_correct": int(t["n_correct"].sum()),
+            **{k: float(t[k].sum()) for k in ("hits", "n_signal", "false_alarms", "n_noise")}}
 
 
-def verdicts(table: pd.DataFrame) -> list[str]:
-    """The thesis's question per task and foil, answered from the pooled rows."""
-    lines = []
-    for _, r in table[table["participant"] == POOLED].iterrows():
-        if not np.isfinite(r["ci_low"]):
-            lines.append(f"{r['task']} {r['condition']}: d' = {r['dprime']:.2f}, no interval "
-                         "(every participant answered alike)")
-            continue
-        holds = r["ci_low"] <= 0 <= r["ci_high"]
-        what = "indistinguishable from" if holds else "distinguishable from"
-        lines.append(
-            f"{r['task']} {r['condition']}: d' = {r['dprime']:.2f} [{r['ci_low']:.2f}, "
-            f"{r['ci_high']:.2f}], pc = {r['pc']:.3f} [{r['pc_ci_low']:.3f}, "
-            f"{r['pc_ci_high']:.3f}]: {what} motion capture (interval "
-            f"{'holds' if holds else 'excludes'} chance)"
-        )
-    return lines
+def participant_test(table: pd.DataFrame, task: str, split: str, level: str) -> dict:
+    """One-sample t-test over participants of d' against 0 (see :func:`_pooled`)."""
+    sel = table[(table["task"] == task) & (table["split"] == split)
+                & (table["condition"] == level) & ~table["participant"].isin([POOLED, MEAN])]
+    return _pooled(sel["dprime"], 0.0)
+
+
+def level_comparison(table: pd.DataFrame, task: str, split: str) -> dict | None:
+    """Within-participant comparison of d' between the levels of a split factor.
+
+    Two levels: paired t-test with the mean difference and its 95 % interval; more:
+    one-way repeated-measures ANOVA (pingouin) with generalised eta squared. ``None``
+    when fewer than two participants have every level.
+    """
+    import pingouin as pg
+
+    sel = table[(table["task"] == task) & (table["split"] == split)
+                & ~table["participant"].isin([POOLED, MEAN])]
+    wide = sel.pivot_table(index="participant", columns="condition", values="dprime",
+                           observed=True).dropna()
+    levels = list(dict.fromkeys(sel["condition"]))
+    if wide.shape[0] < 2 or wide.shape[1] < 2 or np.ptp(wide.to_numpy()) == 0:
+        return None
+    wide = wide[[lv for lv in levels if lv in wide.columns]]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        if wide.shape[1] == 2:
+            a, b = wide.columns
+            d = _pooled(wide[a] - wide[b], 0.0)
+            return {"test": "paired t", "a": str(a), "b": str(b), "t": d["t"],
+                    "df": float(d["df"]), "p": d["p"], "difference": d["mean"],
+                    "ci_low": d["ci_low"], "ci_high": d["ci_high"], "n": d["n"]}
+        long = wide.reset_index().melt(id_vars="participant", var_name="level",
+                                       value_name="dprime")
+        res = pg.rm_anova(data=long, dv="dprime", within="level", subject="participant")
+    p = res["p_unc"].iloc[0] if "p_unc" in res.columns else res["p-unc"].iloc[0]
+    return {"test": "rm ANOVA", "F": float(res["F"].iloc[0]),
+            "df1": float(res["ddof1"].iloc[0]), "df2": float(res["ddof2"].iloc[0]),
+            "p": float(p), "ng2": float(res["ng2"].iloc[0]) if "ng2" in res else float("nan"),
+            "n": int(wide.shape[0])}

@@ -62,7 +62,8 @@ def _sessions(argv: list[str]) -> int:
     p = _parser("")
     p.add_argument("path", help="folder of sessions (sub-*/ses-*/beh/*_beh.tsv) or one TSV")
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--factor", help="factor whose levels are the rating conditions")
+    p.add_argument("--factor", help="factor to split and compare by (rating conditions, "
+                   "d' by level, psychometric functions by level)")
     p.add_argument("--manifest", help="stimulus manifest.csv to join on the checksum")
     p.add_argument("--max-dropped", type=int, default=1, help="dropped frames tolerated per trial")
     p.add_argument("--rt-min", type=float, default=0.15, help="shortest valid RT, s")
@@ -72,6 +73,8 @@ def _sessions(argv: list[str]) -> int:
     rules = ExclusionRules(max_dropped_frames=a.max_dropped, rt_min_s=a.rt_min,
                            rt_max_s=a.rt_max, min_catch_correct=a.min_catch)
     res = analyse(a.path, a.out, rules=rules, factor=a.factor, manifest=a.manifest)
+    if not res.ran:
+        raise AnalysisError(res.failure())
     n_ex = int(res.trials["excluded"].sum())
     print(f"{len(res.infos)} session(s), {len(res.trials)} trials, {n_ex} excluded")
     for note in res.notes:

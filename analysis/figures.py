@@ -127,3 +127,116 @@ def convergence(rates: pd.DataFrame, table: pd.DataFrame, folder: Path) -> list[
     a.legend(fontsize=7)
     b.legend(fontsize=7)
     return save(fig, folder, "convergence")
+
+
+def detection(table: pd.DataFrame, folder: Path, stem: str = "detection") -> list[Path]:
+    """d' per split level: participants (grey), pooled counts (square) and the
+    participants' mean with its 95 % t interval (circle), one panel per task and split."""
+    plt = _plt()
+    panels = list(dict.fromkeys(zip(table["task"], table["split"], strict=True)))
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels) + 0.6, 3.4),
+                             squeeze=False)  # fmt: skip
+    for ax, (task, split) in zip(axes[0], panels, strict=True):
+        sel = table[(table["task"] == task) & (table["split"] == split)]
+        levels = list(dict.fromkeys(sel["condition"]))
+        for i, lv in enumerate(levels):
+            g = sel[sel["condition"] == lv]
+            per = g[~g["participant"].isin(["pooled", "mean"])]["dprime"].to_numpy()
+            ax.plot(i + np.linspace(-0.12, 0.12, len(per)), per, ".", color="0.65", ms=5)
+            for who, marker, dx, label in (("pooled", "s", 0.22, "pooled counts"),
+                                           ("mean", "o", -0.22, "participant mean, 95 % CI")):
+                r = g[g["participant"] == who]
+                if r.empty:
+                    continue
+                r = r.iloc[0]
+                lo, hi = r["ci_low"], r["ci_high"]
+                err = None if not np.isfinite(lo) else [[r["dprime"] - lo], [hi - r["dprime"]]]
+                ax.errorbar([i + dx], [r["dprime"]], yerr=err, fmt=marker, capsize=3,
+                            color="C3" if who == "pooled" else "C0",
+                            label=label if i == 0 else None)
+        ax.axhline(0, color="0.6", lw=0.8)
+        ax.set(xticks=range(len(levels)), xticklabels=levels, ylabel="d'",
+               title=f"{task}: {'all trials' if split == 'all' else 'by ' + split}")
+        ax.legend(fontsize=6, loc="best")
+    return save(fig, folder, stem)
+
+
+def staircase_tracks(tracks: dict, reversals: pd.DataFrame, folder: Path,
+                     k: int) -> list[Path]:  # fmt: skip
+    """Intensity per trial of every staircase (one panel per participant), correct
+    (filled) and wrong (open) answers, reversals circled, the last-k mean dashed."""
+    from analysis.staircases import reversal_indices
+
+    plt = _plt()
+    parts = list(dict.fromkeys(p for p, _ in tracks))
+    cols = min(3, len(parts))
+    rows = int(np.ceil(len(parts) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(3.8 * cols, 2.8 * rows), squeeze=False,
+                             sharey=True)  # fmt: skip
+    for ax, participant in zip(axes.flat, parts, strict=False):
+        for j, ((p, s), g) in enumerate((key, g) for key, g in tracks.items()
+                                        if key[0] == participant):
+            x = g["x"].to_numpy()
+            n = np.arange(1, len(x) + 1)
+            c = f"C{j % 10}"
+            ax.plot(n, x, "-", color=c, lw=0.9, label=f"staircase {s}")
+            ok = g["correct"].to_numpy() == 1
+            ax.plot(n[ok], x[ok], "o", color=c, ms=3)
+            ax.plot(n[~ok], x[~ok], "o", mfc="white", color=c, ms=3)
+            rev = reversal_indices(x)
+            ax.plot(n[rev], x[rev], "o", mfc="none", mec="k", ms=7)
+            r = reversals[(reversals["participant"] == p) & (reversals["staircase"] == s)]
+            if len(r) and np.isfinite(r["threshold"].iloc[0]):
+                ax.axhline(r["threshold"].iloc[0], color=c, ls="--", lw=0.8)
+        ax.set(title=f"participant {participant}", xlabel="trial", ylabel="intensity")
+        ax.legend(fontsize=6, loc="upper right")
+    for ax in list(axes.flat)[len(parts):]:
+        ax.set_visible(False)
+    fig.suptitle(f"staircase tracks (circled: reversals; dashed: mean of the last {k})",
+                 fontsize=9)
+    return save(fig, folder, "staircase_tracks")
+
+
+def confusion(matrices: dict[str, pd.DataFrame], folder: Path) -> list[Path]:
+    """Row-normalised confusion matrices (intended x perceived), one per source."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(matrices), figsize=(4.2 * len(matrices), 3.8),
+                             squeeze=False)  # fmt: skip
+    for ax, (name, conf) in zip(axes[0], matrices.items(), strict=True):
+        m = conf.to_numpy(dtype=float)
+        share = m / np.maximum(m.sum(axis=1, keepdims=True), 1)
+        ax.imshow(share, vmin=0, vmax=1, cmap="Blues")
+        for i in range(m.shape[0]):
+            for j in range(m.shape[1]):
+                ax.text(j, i, f"{share[i, j]:.2f}", ha="center", va="center", fontsize=7,
+                        color="white" if share[i, j] > 0.6 else "black")
+        ax.set(xticks=range(m.shape[1]), yticks=range(m.shape[0]), xlabel="perceived",
+               ylabel="intended", title=f"confusion ({name})")
+        ax.set_xticklabels(conf.columns, rotation=45, ha="right", fontsize=7)
+        ax.set_yticklabels(conf.index, fontsize=7)
+    return save(fig, folder, "confusion")
+
+
+def interaction(rows: pd.DataFrame, x: str, trace: str, folder: Path) -> list[Path]:
+    """Interaction plot: mean rating by ``x`` (axis) and ``trace`` (lines), the means of
+    participants' cell means with 95 % t intervals."""
+    from scipy import stats
+
+    plt = _plt()
+    cell = (rows.groupby([x, trace, "participant"], observed=True)["rating"].mean()
+            .reset_index())
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    xs = [str(v) for v in rows[x].astype("category").cat.remove_unused_categories()
+          .cat.categories]
+    for j, (lv, g) in enumerate(cell.groupby(trace, observed=True)):
+        stat = g.groupby(x, observed=True)["rating"].agg(["mean", "std", "count"])
+        stat.index = stat.index.astype(str)
+        stat = stat.reindex(xs)
+        half = stats.t.ppf(0.975, np.maximum(stat["count"] - 1, 1)) * stat["std"] / np.sqrt(
+            stat["count"])
+        ax.errorbar(np.arange(len(xs)) + 0.05 * j, stat["mean"], yerr=np.nan_to_num(half),
+                    fmt="-o", capsize=3, label=f"{trace} = {lv}")
+    ax.set(xticks=range(len(xs)), xticklabels=xs, xlabel=x, ylabel="mean rating (1-7)",
+           title=f"rating by {x} x {trace} (95 % t CI)")
+    ax.legend(fontsize=7)
+    return save(fig, folder, f"interaction_{x}_{trace}")

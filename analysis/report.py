@@ -1,5 +1,10 @@
-"""One self-contained HTML report: headline results, exclusions, tables, model summaries,
-figures embedded (PNG as data URIs), software versions. No external file is referenced."""
+"""One self-contained HTML report that reads like a results section.
+
+One section per :class:`analysis.results.AnalysisResult`: its APA paragraph, its
+warnings beside it, its figures (PNG embedded as data URIs, each ``<img>`` naming its
+file under ``figures/`` in ``data-file``), its tables and model summaries folded away.
+Analyses that could not run say why in one line. Then data, exclusions and software
+versions. No external file is referenced."""
 
 from __future__ import annotations
 
@@ -17,7 +22,10 @@ _STYLE = """body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#
 table{border-collapse:collapse;font-size:0.85em;margin:0.5em 0}
 td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}th{background:#f0f0f0}
 pre{background:#f7f7f7;padding:0.6em;font-size:0.8em;overflow-x:auto}
-img{max-width:100%}li{margin:0.2em 0}"""
+img{max-width:100%}li{margin:0.2em 0}p.result{line-height:1.45}
+.warn{border-left:4px solid #d08000;background:#fff6e5;padding:0.3em 0.8em;margin:0.5em 0}
+.skip{border-left:4px solid #a00;background:#fdeaea;padding:0.3em 0.8em}
+details{margin:0.4em 0}summary{cursor:pointer;color:#335}"""
 _PACKAGES = ("synergy-lab", "numpy", "scipy", "pandas", "statsmodels", "psignifit", "pingouin",
              "choix", "matplotlib")  # fmt: skip
 
@@ -45,7 +53,9 @@ def _table(df: pd.DataFrame, max_rows: int = 60) -> str:
 def _image(path: Path) -> str:
     data = base64.b64encode(Path(path).read_bytes()).decode()
     alt = html.escape(path.stem)
-    return f'<figure><img alt="{alt}" src="data:image/png;base64,{data}"></figure>'
+    name = html.escape(f"figures/{Path(path).name}")
+    return (f'<figure><img alt="{alt}" data-file="{name}" src="data:image/png;base64,{data}">'
+            f"<figcaption>{name}</figcaption></figure>")
 
 
 def render(title: str, sections: list[tuple[str, str]]) -> str:
@@ -60,6 +70,23 @@ def _list(items: list[str]) -> str:
     return "<ul>" + "".join(f"<li>{html.escape(i)}</li>" for i in items) + "</ul>"
 
 
+def _result(r) -> str:
+    """One analysis: paragraph, warnings beside it, figures, tables, model texts."""
+    if not r.ran:
+        return f"<p class='skip'>Not analysed: {html.escape(r.reason)}</p>"
+    parts = [f"<p class='result'>{html.escape(r.paragraph)}</p>"]
+    if r.warnings:
+        parts.append("<div class='warn'><b>Warnings</b>" + _list(r.warnings) + "</div>")
+    parts += [_image(p) for p in r.figures if Path(p).suffix == ".png"]
+    for stem, table in r.tables.items():
+        parts.append(f"<details><summary>table {html.escape(stem)}.csv</summary>"
+                     f"{_table(table)}</details>")
+    for heading, text in r.texts.items():
+        parts.append(f"<details><summary>{html.escape(heading)}</summary>"
+                     f"<pre>{html.escape(text)}</pre></details>")
+    return "\n".join(parts)
+
+
 def write_report(res, path: Path) -> Path:
     """Write the report of a :class:`analysis.study.StudyResult`."""
     info = res.infos[0]
@@ -68,27 +95,20 @@ def write_report(res, path: Path) -> Path:
          "simulated observer": i.observer is not None, "cut": i.cut or ""}
         for i in res.infos
     ])
-    sections = [
-        ("Headline results", _list(res.headlines or ["no analysable task"])),
+    n_ex = int(res.trials["excluded"].sum())
+    intro = (f"<p>Design <b>{html.escape(info.design)}</b>, task: "
+             f"“{html.escape(res.question)}” ({len(res.infos)} session(s), "
+             f"{res.trials['participant'].nunique()} participant(s), {len(res.trials)} "
+             f"trials, {n_ex} excluded).</p>")
+    sections = [("Results", intro + _list(res.headlines or ["no analysable task"]))]
+    sections += [(r.title, _result(r)) for r in res.results]
+    sections += [
         ("Data", f"<p>design <b>{html.escape(info.design)}</b> (sha256 "
                  f"{html.escape(info.design_sha256[:16])}...), response {info.response}, "
                  f"factors {html.escape(str(info.factors))}</p>" + _table(sessions)
                  + (_list(res.notes) if res.notes else "")),
         ("Exclusions", _list(res.rules.describe()) + _table(res.tables["exclusions"])),
     ]
-    for name, heading in (("ratings_summary", "Ratings by condition (95 % bootstrap CI)"),
-                          ("models", "Models (LMM: Wald 95 % CI; ordinal: cumulative logit)"),
-                          ("contrasts", "Pairwise contrasts (Holm-corrected, Hedges' g)"),
-                          ("psychometric", "Psychometric functions (psignifit 4, 95 % credible)"),
-                          ("detection", "Signal detection and proportion correct"),
-                          ("bradley_terry", "Bradley-Terry scale values (choix, 95 % CI)")):
-        if name in res.tables:
-            sections.append((heading, _table(res.tables[name])))
-    for heading, text in res.model_texts.items():
-        sections.append((heading, f"<pre>{html.escape(text)}</pre>"))
-    pngs = [p for p in res.figures if p.suffix == ".png"]
-    if pngs:
-        sections.append(("Figures", "".join(_image(p) for p in pngs)))
     versions = {"analysis": software_versions(), "sessions": info.software}
     sections.append(("Software versions", "<pre>" + html.escape(
         "\n".join(f"{k}: {v}" for k, v in versions.items())) + "</pre>"

@@ -150,7 +150,7 @@ def test_analyze_forced_choice_yesno_staircase(sessions, tmp_path):
     assert {"dprime", "criterion", "pc", "ci_low", "ci_high"} <= set(det.columns)
     pooled = det[(det["participant"] == "pooled")].set_index("condition")
     assert {"all", "offline", "online", "pca"} <= set(pooled.index)
-    assert "motion capture" in done.stdout
+    assert "Which one is the recorded person?" in done.stdout  # the design's own question
     bt = pd.read_csv(tmp_path / "c" / "bradley_terry.csv")
     assert len(bt) == 4 and (bt["ci_low"] <= bt["scale"]).all()
 
