@@ -101,13 +101,17 @@ def _clean(value: Any) -> Any:
         return None
     if isinstance(value, pd.DataFrame):
         return _clean(value.to_dict(orient="records"))
+    if value is pd.NA or value is pd.NaT:
+        return None
+    if isinstance(value, Path):
+        return str(value)
     return value
 
 
 def write_json(results: list[AnalysisResult], extra: dict[str, Any], path: Path) -> Path:
     """Write ``results.json``: ``extra`` (study facts) plus ``analyses`` by name."""
     doc = {**_clean(extra), "analyses": {r.name: r.to_json() for r in results}}
-    text = json.dumps(doc, indent=2, allow_nan=False)
+    text = json.dumps(doc, indent=2, allow_nan=False, default=str)
     with atomic_path(path) as tmp:
         tmp.write_text(text + "\n", encoding="utf-8")
     return path

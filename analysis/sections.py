@@ -144,7 +144,14 @@ def detection(ctx: Context) -> AnalysisResult:
                            "estimate": r.dprime, "ci_low": r.ci_low, "ci_high": r.ci_high})
             models.append({"model": model, "term": f"{task} pc {r.split}={r.condition}",
                            "estimate": r.pc, "ci_low": r.pc_ci_low, "ci_high": r.pc_ci_high})
-        heads.append(f"{task}: {_dsent(table, task, 'all', 'all')}. {verdict}")
+        head = f"{task}: {_dsent(table, task, 'all', 'all')}. {verdict}"
+        for split in [sp for sp in dict.fromkeys(table["split"]) if sp != "all"]:
+            pooled = table[(table["task"] == task) & (table["split"] == split)
+                           & (table["participant"] == choices.POOLED)]
+            if len(pooled):
+                head += f" By {split} (pooled counts): " + ", ".join(
+                    f"{r.condition} d' = {r.dprime:.2f}" for r in pooled.itertuples()) + "."
+        heads.append(head)
     numbers["rows"] = table[table["participant"].isin([choices.POOLED, choices.MEAN])]
     return AnalysisResult(
         name="detection", title="Signal detection and proportion correct",

@@ -191,6 +191,13 @@ def analyse(
         ctx = sections.Context(kept=kept, infos=infos, factor=factor, fig_dir=fig_dir,
                                question=res.question)
         res.results += run_analyses(ctx, strict=strict)
+    excluded = res.tables["exclusions"]
+    gone = excluded[excluded["reason"] != "kept"]
+    if len(gone):
+        line = (f"exclusions: {int(gone['trials'].sum())} of {len(marked)} trials excluded ("
+                + "; ".join(f"{r.reason}: {r.trials}" for r in gone.itertuples()) + ")")
+        for r in res.ran:
+            r.warnings.append(line)
     res.headlines = [r.headline for r in res.results]
     tables = {"trials": marked, **res.tables}
     for r in res.ran:

@@ -203,3 +203,22 @@ def test_emotion_section_builds_a_result(tmp_path):
     assert res.ran and {"emotion_hits", "confusion_recorded"} <= set(res.tables)
     assert (tmp_path / "confusion.png").stat().st_size > 5000
     assert "Hu" in res.paragraph and len(res.models)
+
+
+def test_a_failing_analysis_is_one_line_and_the_others_run(sims, tmp_path, monkeypatch):
+    from analysis import sections
+
+    def broken(ctx):
+        raise np.linalg.LinAlgError("Singular matrix")
+
+    monkeypatch.setattr(sections, "bradley_terry", broken)
+    rc, out, err = synergy("analyze", sims["2afc"], "--out", tmp_path)
+    assert rc == 0, err
+    res = json.loads((tmp_path / "results.json").read_text())
+    bt = res["analyses"]["bradley_terry"]
+    assert not bt["ran"] and bt["reason"] == "failed (LinAlgError: Singular matrix)"
+    assert res["analyses"]["detection"]["ran"]
+    assert "bradley_terry: not analysed: failed (LinAlgError: Singular matrix)" in out
+    assert "Not analysed: failed (LinAlgError: Singular matrix)" in (
+        tmp_path / "report.html").read_text()
+    assert not (tmp_path / "bradley_terry.csv").exists()
