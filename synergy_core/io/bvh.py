@@ -52,6 +52,7 @@ from synergy_core.body.skeleton import Skeleton
 from synergy_core.errors import DataFormatError
 from synergy_core.io.given import given_units
 from synergy_core.io.plausible import MAX_ANGLE_DEG, check_angles, check_positions, repair_asked
+from synergy_core.io.syntax import MAX_DEPTH, decimal, read_bytes, whole
 
 CHANNEL_NAMES = tuple(f"{a}{kind}" for kind in ("position", "rotation") for a in "XYZ")
 _CANONICAL = {c.lower(): c for c in CHANNEL_NAMES}
@@ -62,6 +63,10 @@ DEFAULT_ROOT_CHANNELS = ("Xposition", "Yposition", "Zposition") + DEFAULT_JOINT_
 _MAX_HEADER_NUMBER = 1e9
 # a 6-decimal frame time (0.033333) gives 30.0003 fps; snap to the integer rate
 _FPS_SNAP = 1e-4
+#: Most joints (with end sites) of a rig: a Mixamo rig with fingers has 65, a face rig
+#: a few hundred.
+MAX_JOINTS = 10_000
+_BLOCK = re.compile(rb"\b(?:JOINT|End)\b")
 #: Accepted frame times, seconds (10 kHz to 0.1 Hz).
 FRAME_TIME_RANGE = (1e-4, 10.0)
 
@@ -112,16 +117,17 @@ def read_bvh(path: str | Path, units: str = "auto", repair: bool = False) -> Mot
     units = given_units(units)
     if units != "auto" and units not in UNIT_SCALES:
         raise DataFormatError(f"{path}: unknown units {units!r}; use auto, m, cm, mm or in")
-    try:
-        raw = path.read_bytes()
-    except OSError as err:
-        raise DataFormatError(f"{path}: cannot read file ({err.strerror or err})") from err
+    raw = read_bytes(path)
     if not raw or raw.isspace():
         raise DataFormatError(f"{path}: empty file")
     match = re.search(rb"^[ \t]*MOTION\b", raw, re.MULTILINE)
     if match is None:
         n_lines = raw.count(b"\n") + 1
         raise DataFormatError(f"{path}: truncated: no MOTION section (file ends at line {n_lines})")
+    blocks = len(_BLOCK.findall(raw, 0, match.start())) + 1
+    if blocks > MAX_JOINTS:
+        raise DataFormatError(f"{path}: {blocks} joints and end sites; at most {MAX_JOINTS} "
+                              "are read (no human rig has as many)")  # fmt: skip
     header = _decode(path, raw[: match.start()])
     motion_line = header.count("\n") + 1
     joints = _parse_hierarchy(path, header)
@@ -159,10 +165,9 @@ def _parse_hierarchy(path: Path, header: str) -> list[_Joint]:
 
     def number(what: str) -> tuple[float, int]:
         tok, line = take(what)
-        try:
-            value = float(tok)
-        except ValueError:
-            raise DataFormatError(f"{path}, line {line}: expected {what}, found {tok!r}") from None
+        value = decimal(tok)
+        if value is None:
+            raise DataFormatError(f"{path}, line {line}: expected {what}, found {tok[:40]!r}")
         if not abs(value) <= _MAX_HEADER_NUMBER:
             raise DataFormatError(f"{path}, line {line}: {what} is out of range ({tok!r})")
         return value, line
@@ -174,6 +179,7 @@ def _parse_hierarchy(path: Path, header: str) -> list[_Joint]:
     if tok != "ROOT":
         raise DataFormatError(f"{path}, line {line}: expected ROOT, found {tok!r}")
     joints = [_Joint(name=take("root name")[0], parent=-1, line=line)]
+    taken = {joints[0].name}  # joint names so far (a set: 100,000 joints stay linear)
     stack = [0]  # open blocks, innermost last
     tok, line = take("'{'")
     if tok != "{":
@@ -211,16 +217,22 @@ def _parse_hierarchy(path: Path, header: str) -> list[_Joint]:
                 raise DataFormatError(f"{path}, line {line}: End Site cannot have children")
             if tok == "JOINT":
                 name = take("joint name")[0]
+                if name in taken:
+                    raise DataFormatError(f"{path}, line {line}: joint name {name!r} is used twice")
             else:
                 site, sline = take("'Site'")
                 if site != "Site":
                     raise DataFormatError(f"{path}, line {sline}: expected 'End Site'")
-                name = _end_site_name(joint.name, {j.name for j in joints})
+                name = _end_site_name(joint.name, taken)
             brace, bline = take("'{'")
             if brace != "{":
                 raise DataFormatError(f"{path}, line {bline}: expected '{{', found {brace!r}")
             joints.append(_Joint(name=name, parent=stack[-1], line=line, end_site=tok == "End"))
+            taken.add(name)
             stack.append(len(joints) - 1)
+            if len(stack) > MAX_DEPTH:
+                raise DataFormatError(f"{path}, line {line}: joints nested deeper than "
+                                      f"{MAX_DEPTH} levels")  # fmt: skip
         elif tok == "}":
             if joint.offset is None:
                 raise DataFormatError(f"{path}, line {joint.line}: {joint.name!r} has no OFFSET")
@@ -236,10 +248,6 @@ def _parse_hierarchy(path: Path, header: str) -> list[_Joint]:
         if tok == "ROOT":
             what = "a second ROOT (only one skeleton per file is supported)"
         raise DataFormatError(f"{path}, line {line}: unexpected {what} after the hierarchy")
-    names = [j.name for j in joints]
-    for j in joints:
-        if names.count(j.name) > 1:
-            raise DataFormatError(f"{path}, line {j.line}: joint name {j.name!r} is used twice")
     return joints
 
 
@@ -278,21 +286,19 @@ def _parse_motion_header(path: Path, raw: bytes, start: int, motion_line: int):
             raise DataFormatError(f"{path}, line {line}: expected '{what}'")
         found.append((m.group(1).decode("ascii", "replace"), line))
     (frames_tok, frames_line), (time_tok, time_line) = found
-    if not frames_tok.isdigit() or int(frames_tok) == 0:
-        raise DataFormatError(f"{path}, line {frames_line}: bad frame count {frames_tok!r}")
-    try:
-        frame_time = float(time_tok)
-    except ValueError:
-        frame_time = float("nan")
-    if not 0 < frame_time < np.inf:
-        raise DataFormatError(f"{path}, line {time_line}: bad frame time {time_tok!r}")
+    n_frames = whole(frames_tok)
+    if not n_frames:
+        raise DataFormatError(f"{path}, line {frames_line}: bad frame count {frames_tok[:40]!r}")
+    frame_time = decimal(time_tok)
+    if frame_time is None or not 0 < frame_time < np.inf:
+        raise DataFormatError(f"{path}, line {time_line}: bad frame time {time_tok[:40]!r}")
     if not FRAME_TIME_RANGE[0] <= frame_time <= FRAME_TIME_RANGE[1]:
         raise DataFormatError(
             f"{path}, line {time_line}: frame time {time_tok} s is outside "
             f"{FRAME_TIME_RANGE[0]:g} to {FRAME_TIME_RANGE[1]:g} s (10 kHz to 0.1 Hz)"
         )
     body = lines[3] if len(lines) > 3 else b""
-    return int(frames_tok), frame_time, motion_line + 3, body
+    return n_frames, frame_time, motion_line + 3, body
 
 
 def _parse_frames(path: Path, body: bytes | memoryview, frames: int, n_channels: int,
@@ -302,7 +308,8 @@ def _parse_frames(path: Path, body: bytes | memoryview, frames: int, n_channels:
     Non-finite values are refused, or, with ``repair``, left to the angle and position
     checks of :func:`_build_motion`, which repair them."""
     buf = np.frombuffer(body, dtype=np.uint8)
-    if n_channels:
+    # no space from the declared count before the data is there: a frame is a line
+    if n_channels and frames <= np.count_nonzero(buf == ord("\n")) + 1:
         from synergy_core.io.bvh_frames import parse_frames  # numba: loaded when reading
 
         values, ok = parse_frames(buf, frames, n_channels)
