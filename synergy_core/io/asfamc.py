@@ -32,10 +32,25 @@ from synergy_core.body.rotations import euler_to_matrix
 from synergy_core.body.skeleton import Skeleton
 from synergy_core.errors import DataFormatError
 from synergy_core.io.given import given_units
+from synergy_core.io.plausible import MAX_ANGLE_DEG, MAX_EXTENT_M, check_angles, check_positions
+from synergy_core.io.syntax import MAX_DEPTH, decimal, read_bytes, whole
 
 INCH_M = 0.0254
 UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": INCH_M, "inch": INCH_M}
 _HUMAN_CHAIN_M = (0.4, 2.5)  # longest root-to-leaf chain of a human rig, metres
+#: Most bones an ASF file may have (the CMU skeleton has 30).
+MAX_BONES = 10_000
+#: Accepted ``:units length`` multipliers and bone lengths, in file units.
+LENGTH_RANGE = (1e-6, 1e6)
+_ROOT_CHANNELS = ("TX", "TY", "TZ", "RX", "RY", "RZ")
+_DOFS = ("rx", "ry", "rz", "tx", "ty", "tz", "l")
+# keys of each section (ASF 1.10); others are refused, not ignored
+_KEYS = {
+    ":units": ("mass", "length", "angle"),
+    ":root": ("order", "axis", "position", "orientation"),
+    ":bonedata": ("begin", "end", "id", "name", "direction", "length", "axis", "dof", "limits",
+                  "bodymass", "cofmass"),
+}
 
 
 @dataclass
@@ -65,19 +80,36 @@ class AsfSkeleton:
 
 
 def _read_text(path: Path) -> list[str]:
-    try:
-        return path.read_text(encoding="utf-8", errors="replace").splitlines()
-    except OSError as err:
-        raise DataFormatError(f"{path}: cannot read file ({err.strerror or err})") from err
+    return read_bytes(path).decode("utf-8", errors="replace").splitlines()
 
 
-def _floats(path: Path, line: int, words: list[str], n: int, what: str) -> np.ndarray:
-    try:
-        values = np.array([float(w) for w in words[:n]])
-    except ValueError:
-        raise DataFormatError(f"{path}:{line}: {what}: expected {n} numbers, got {words}") from None
-    if len(values) != n or not np.all(np.isfinite(values)):
+def _floats(path: Path, line: int, words: list[str], n: int, what: str,
+            special: bool = False) -> np.ndarray:  # fmt: skip
+    """The first ``n`` words as decimal numbers (finite unless ``special``: AMC values,
+    whose ``nan`` the plausibility check refuses or repairs)."""
+    values = [decimal(w, special) for w in words[:n]]
+    if len(values) != n or None in values:
+        shown = " ".join(words)[:80]
+        raise DataFormatError(f"{path}:{line}: {what}: expected {n} numbers, got {shown!r}")
+    out = np.array(values, dtype=float)
+    if not special and not np.all(np.isfinite(out)):
         raise DataFormatError(f"{path}:{line}: {what}: expected {n} finite numbers, got {words}")
+    return out
+
+
+def _in_range(path: Path, line: int, value: float, what: str,
+              bounds: tuple[float, float] = LENGTH_RANGE) -> float:  # fmt: skip
+    if not bounds[0] <= value <= bounds[1]:
+        raise DataFormatError(
+            f"{path}:{line}: {what} is {value:g}; accepted: {bounds[0]:g} to {bounds[1]:g}"
+        )
+    return value
+
+
+def _angles(path: Path, line: int, words: list[str], what: str) -> np.ndarray:
+    values = _floats(path, line, words, 3, what)
+    if np.abs(values).max() > MAX_ANGLE_DEG:
+        raise DataFormatError(f"{path}:{line}: {what}: angles beyond {MAX_ANGLE_DEG:g}: {words}")
     return values
 
 
@@ -114,9 +146,14 @@ def read_asf(path: str | Path) -> AsfSkeleton:
         if key.startswith(":"):
             section = key
             continue
+        known = _KEYS.get(section)
+        if known is not None and key not in known and not key.startswith("("):
+            raise DataFormatError(f"{path}:{n}: unknown key {words[0][:40]!r} in {section} "
+                                  f"(known: {', '.join(known)})")  # fmt: skip
         if section == ":units":
             if key == "length":
-                length_unit = float(_floats(path, n, words[1:], 1, "units length")[0])
+                length_unit = _in_range(path, n, float(_floats(path, n, words[1:], 1,
+                                        "units length")[0]), "units length")  # fmt: skip
             elif key == "angle":
                 if words[1:2] and words[1].lower().startswith("rad"):
                     degrees = False
@@ -125,10 +162,17 @@ def read_asf(path: str | Path) -> AsfSkeleton:
         elif section == ":root":
             if key == "order":
                 root["order"] = tuple(w.upper() for w in words[1:])
+                bad = [w for w in root["order"] if w not in _ROOT_CHANNELS]
+                if bad or len(set(root["order"])) != len(root["order"]):
+                    shown = " ".join(words[1:])[:80]
+                    raise DataFormatError(f"{path}:{n}: root order {shown!r}: expected "
+                                          f"distinct {', '.join(_ROOT_CHANNELS)}")  # fmt: skip
             elif key == "axis":
                 root["axis"] = _order(path, n, words[1] if len(words) > 1 else "")
-            elif key in ("position", "orientation"):
-                root[key] = _floats(path, n, words[1:], 3, f"root {key}")
+            elif key == "position":
+                root[key] = _floats(path, n, words[1:], 3, "root position")
+            elif key == "orientation":
+                root[key] = _angles(path, n, words[1:], "root orientation")
         elif section == ":bonedata":
             if key == "begin":
                 bone = _Bone(name="", line=n)
@@ -137,7 +181,12 @@ def read_asf(path: str | Path) -> AsfSkeleton:
                     raise DataFormatError(f"{path}:{n}: bone block without a name")
                 if bone.name in bones or bone.name == "root":
                     raise DataFormatError(f"{path}:{bone.line}: bone {bone.name!r} repeated")
+                if bone.length > 0 and not np.linalg.norm(bone.direction) > 0:
+                    raise DataFormatError(f"{path}:{bone.line}: bone {bone.name!r} has no "
+                                          "direction (0 0 0)")  # fmt: skip
                 bones[bone.name] = bone
+                if len(bones) > MAX_BONES:
+                    raise DataFormatError(f"{path}:{n}: more than {MAX_BONES} bones")
                 bone = None
             elif bone is None:
                 if key.startswith("("):  # a limits line after a block: ignored
@@ -148,15 +197,18 @@ def read_asf(path: str | Path) -> AsfSkeleton:
             elif key == "direction":
                 bone.direction = _floats(path, n, words[1:], 3, "direction")
             elif key == "length":
-                bone.length = float(_floats(path, n, words[1:], 1, "length")[0])
+                bone.length = _in_range(path, n, float(_floats(path, n, words[1:], 1,
+                                        "length")[0]), "bone length")  # fmt: skip
             elif key == "axis":
-                bone.axis = _floats(path, n, words[1:], 3, "axis")
+                bone.axis = _angles(path, n, words[1:], "axis")
                 bone.axis_order = _order(path, n, words[4] if len(words) > 4 else "XYZ")
             elif key == "dof":
                 bone.dof = tuple(w.lower() for w in words[1:])
                 bad = [d for d in bone.dof if d not in ("rx", "ry", "rz", "tx", "ty", "tz", "l")]
                 if bad:
-                    raise DataFormatError(f"{path}:{n}: unknown dof {', '.join(bad)}")
+                    raise DataFormatError(f"{path}:{n}: unknown dof {', '.join(bad)[:80]}")
+                if len(set(bone.dof)) != len(bone.dof):
+                    raise DataFormatError(f"{path}:{n}: repeated dof in {' '.join(words[1:])!r}")
         elif section == ":hierarchy" and key not in ("begin", "end"):
             hierarchy.append((n, words))
     if not bones:
@@ -168,7 +220,9 @@ def read_asf(path: str | Path) -> AsfSkeleton:
             raise DataFormatError(f"{path}:{n}: hierarchy names unknown bone {parent!r}")
         for child in words[1:]:
             if child not in bones:
-                raise DataFormatError(f"{path}:{n}: hierarchy names unknown bone {child!r}")
+                raise DataFormatError(f"{path}:{n}: hierarchy names unknown bone {child[:40]!r}")
+            if child == parent:
+                raise DataFormatError(f"{path}:{n}: bone {child!r} is its own parent")
             if bones[child].parent is not None:
                 raise DataFormatError(f"{path}:{n}: bone {child!r} has two parents")
             bones[child].parent = parent
@@ -178,8 +232,26 @@ def read_asf(path: str | Path) -> AsfSkeleton:
         raise DataFormatError(
             f"{path}: bone(s) {', '.join(b.name for b in orphans)} missing from :hierarchy"
         )
+    _check_tree(path, bones, children)
     return AsfSkeleton(bones, tuple(root["order"]), root["axis"], root["position"],
                        root["orientation"], length_unit, degrees, children)
+
+
+def _check_tree(path: Path, bones: dict[str, _Bone], children: dict[str, list[str]]) -> None:
+    """Every bone hangs from the root (no cycle) at most :data:`MAX_DEPTH` bones deep."""
+    reached, level, depth = {"root"}, ["root"], 0
+    while level:
+        level = [c for b in level for c in children.get(b, []) if c not in reached]
+        reached.update(level)
+        depth += 1
+        if level and depth > MAX_DEPTH:
+            raise DataFormatError(f"{path}: :hierarchy is deeper than {MAX_DEPTH} bones")
+    cut = [b for b in bones if b not in reached]
+    if cut:
+        raise DataFormatError(
+            f"{path}: bone(s) {', '.join(cut[:10])} do not hang from the root: the :hierarchy "
+            "has a cycle"
+        )
 
 
 def _euler(angles: np.ndarray, order: str) -> np.ndarray:
@@ -292,10 +364,16 @@ def read_amc(path: str | Path, asf: AsfSkeleton) -> tuple[np.ndarray, dict, bool
                 degrees = True
             continue
         words = text.split()
-        if len(words) == 1 and words[0].isdigit():
+        if len(words) == 1 and words[0][:1].isdigit():
+            number = whole(words[0])
+            if number is None:
+                raise DataFormatError(f"{path}:{n}: bad frame number {words[0][:40]!r}")
+            if frames and number <= frames[-1]:
+                raise DataFormatError(f"{path}:{n}: frame number {number} after {frames[-1]}: "
+                                      "frame numbers must increase")  # fmt: skip
             if frames:
                 close()
-            frames.append(int(words[0]))
+            frames.append(number)
             current = {}
             first_line = n
             continue
@@ -303,8 +381,10 @@ def read_amc(path: str | Path, asf: AsfSkeleton) -> tuple[np.ndarray, dict, bool
             raise DataFormatError(f"{path}:{n}: values before the first frame number")
         name = words[0]
         if name not in width:
-            raise DataFormatError(f"{path}:{n}: frame {frames[-1]}: unknown bone {name!r}")
-        current[name] = list(_floats(path, n, words[1:], width[name], f"bone {name}"))
+            raise DataFormatError(f"{path}:{n}: frame {frames[-1]}: unknown bone {name[:40]!r}")
+        if name in current:
+            raise DataFormatError(f"{path}:{n}: frame {frames[-1]}: bone {name!r} given twice")
+        current[name] = list(_floats(path, n, words[1:], width[name], f"bone {name}", True))
         if len(words) - 1 != width[name]:
             raise DataFormatError(
                 f"{path}:{n}: bone {name!r} has {len(words) - 1} values; its dof lists "
@@ -318,7 +398,7 @@ def read_amc(path: str | Path, asf: AsfSkeleton) -> tuple[np.ndarray, dict, bool
 
 
 def read_asf_amc(asf_path: str | Path, amc_path: str | Path, fps: float = 120.0,
-                 units: str = "auto", name: str | None = None) -> Motion:
+                 units: str = "auto", name: str | None = None, repair: bool = False) -> Motion:
     """Read an ASF skeleton and an AMC motion as a :class:`Motion`.
 
     Parameters
@@ -330,6 +410,10 @@ def read_asf_amc(asf_path: str | Path, amc_path: str | Path, fps: float = 120.0,
         What one file length unit (before the ASF's ``length`` multiplier) is.
     name : str, optional
         Clip name (default: the AMC file's stem).
+    repair : bool
+        Interpolate impossible frames (a root kilometres away or jumping, an absurd or
+        non-finite angle) and warn, instead of refusing the file (also inside
+        :func:`synergy_core.io.plausible.repairing`, the commands' ``--repair``).
 
     Returns
     -------
@@ -337,12 +421,24 @@ def read_asf_amc(asf_path: str | Path, amc_path: str | Path, fps: float = 120.0,
         Metres, y up (the Acclaim convention). ``provenance``: ``source``, ``skeleton``
         (the ASF), ``format`` ("asf/amc"), ``units`` (metres per file unit),
         ``angles`` ("deg" or "rad").
+
+    Raises
+    ------
+    DataFormatError
+        Naming the file and line of anything malformed, or the frame of impossible data.
     """
     asf_path, amc_path = Path(asf_path), Path(amc_path)
+    if isinstance(fps, bool) or not isinstance(fps, int | float) or not 0.1 <= fps <= 1e4:
+        raise DataFormatError(f"{amc_path}: fps {fps!r}: expected a rate of 0.1 to 10000 Hz")
     asf = read_asf(asf_path)
     scale = _scale(asf, given_units(units), asf_path)
     skel, bone_of = asf_skeleton(asf, scale)
+    far = np.abs(skel.offsets).max()
+    if not far <= MAX_EXTENT_M:
+        raise DataFormatError(f"{asf_path}: a bone or the root position reaches {far:g} m; "
+                              f"accepted: up to {MAX_EXTENT_M:g} m")  # fmt: skip
     _, values, degrees = read_amc(amc_path, asf)
+    values = _plausible(str(amc_path), asf, values, degrees, float(fps), scale, repair)
     to_rad = np.pi / 180.0 if degrees else 1.0
     F = len(next(iter(values.values())))
     rot = np.broadcast_to(np.eye(3), (F, skel.n_joints, 3, 3)).copy()
@@ -378,6 +474,31 @@ def read_asf_amc(asf_path: str | Path, amc_path: str | Path, fps: float = 120.0,
         provenance={"source": str(amc_path), "skeleton": str(asf_path), "format": "asf/amc",
                     "units_m": scale, "angles": "deg" if degrees else "rad"},
     )
+
+
+def _plausible(source: str, asf: AsfSkeleton, values: dict[str, np.ndarray], degrees: bool,
+               fps: float, scale: float, repair: bool) -> dict[str, np.ndarray]:  # fmt: skip
+    """``values`` with impossible frames refused or (with ``--repair``) interpolated: every
+    rotation channel in degrees within the bound, the root translation in metres."""
+    to_deg = 1.0 if degrees else 180.0 / np.pi
+    dofs = {"root": tuple(c.lower() for c in asf.root_order),
+            **{b: v.dof for b, v in asf.bones.items()}}
+    values = dict(values)
+    for bone, dof in dofs.items():
+        rot = [k for k, d in enumerate(dof) if d.startswith("r")]
+        move = [k for k, d in enumerate(dof) if not d.startswith("r")]
+        v = values[bone].copy()
+        if rot:
+            v[:, rot] = check_angles(f"{source} ({bone})", v[:, rot] * to_deg, fps,
+                                      repair=repair) / to_deg
+        if move:  # translation channels, as points (up to 3 coordinates) in metres
+            pts = np.zeros((len(v), 3))
+            pts[:, : len(move)] = v[:, move] * scale
+            fixed = check_positions(f"{source} ({bone})", pts, fps, f"{bone}'s translation",
+                                    repair=repair)
+            v[:, move] = fixed[:, : len(move)] / scale
+        values[bone] = v
+    return values
 
 
 def find_asf(amc_path: str | Path) -> Path:

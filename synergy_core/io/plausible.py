@@ -198,8 +198,10 @@ def check_positions(
         score[np.isinf(pts).any(axis=1)] = np.inf
         score[np.isnan(score)] = -1.0 if gaps else np.inf
         value = pts[int(np.argmax(score))]
+        with np.errstate(over="ignore", invalid="ignore"):
+            shown = np.round(value, 3).tolist()
         raise DataFormatError(
-            f"{source}: frame {f} (t = {f / fps:.3f} s): {what} at {np.round(value, 3).tolist()} "
+            f"{source}: frame {f} (t = {f / fps:.3f} s): {what} at {shown} "
             f"m is physically impossible (non-finite, beyond {MAX_EXTENT_M:g} m, or faster "
             f"than {MAX_SPEED_M_S:g} m/s); {len(frames)} such frame(s). Fix the file, or read "
             "it with --repair (repair=True in Python) to interpolate them"
