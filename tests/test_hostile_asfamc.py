@@ -105,7 +105,7 @@ def test_equal_and_decreasing_frame_numbers_are_refused(take, tmp_path):
 def test_root_translation_1e308_is_refused_or_repaired(take, tmp_path):
     asf, amc = take
     paths = _write(tmp_path, asf, _frame_line(amc, 5, "root", "1e308 17.8 -17.3 -2.0 -7.6 -3.2"))
-    _refused(*paths, r"take.amc \(root\): frame 4 .*root's translation at \[inf, .*physically imp")
+    _refused(*paths, r"take.amc \(root\): frame 4 .*translation at \[5.64\d*e\+306, .*impossible")
     good = read_asf_amc(*_write(tmp_path, asf, amc, "good"))
     with repairing(), pytest.warns(RepairedDataWarning, match=r"1 impossible frame\(s\).*: 4"):
         fixed = read_asf_amc(*paths)

@@ -33,7 +33,8 @@ from synergy_core.body.motion import Motion
 from synergy_core.body.rotations import axis_angle_matrix, quat_to_matrix
 from synergy_core.body.skeleton import Skeleton
 from synergy_core.errors import DataFormatError
-from synergy_core.io.plausible import check_positions
+from synergy_core.io.plausible import check_angles, check_positions
+from synergy_core.io.syntax import MAX_DEPTH, read_bytes
 
 # name, parent, offset (m), end site
 _JOINTS: list[tuple[str, str | None, tuple[float, float, float], bool]] = [
@@ -76,6 +77,10 @@ _LAYOUT: dict[str, tuple[int, int]] = {
     "left_elbow": (43, 1),
 }
 FRAME_WIDTH = 44
+#: Longest integer read (digits): a frame value is a float; 18 digits fit a double's range.
+MAX_INT_DIGITS = 18
+#: Largest norm of a quaternion read (normalised on reading; the clips' lie in 0.58..1.12).
+MAX_QUAT_NORM = 100.0
 
 
 def deepmimic_skeleton() -> Skeleton:
@@ -90,7 +95,7 @@ def deepmimic_skeleton() -> Skeleton:
     )
 
 
-def read_deepmimic(path: str | Path, name: str | None = None) -> Motion:
+def read_deepmimic(path: str | Path, name: str | None = None, repair: bool = False) -> Motion:
     """Read a DeepMimic motion file.
 
     Parameters
@@ -98,11 +103,18 @@ def read_deepmimic(path: str | Path, name: str | None = None) -> Motion:
     path : path-like
     name : str, optional
         Clip name; defaults to the file stem.
+    repair : bool
+        Interpolate impossible frames (a root kilometres away, an absurd knee or elbow
+        angle) and warn, instead of refusing the file (also inside
+        :func:`synergy_core.io.plausible.repairing`, the commands' ``--repair``).
 
     Returns
     -------
     Motion
-        With ``provenance["loop"]`` ``"wrap"`` (cyclic clip) or ``"none"``.
+        With ``provenance["loop"]`` ``"wrap"`` (cyclic clip) or ``"none"``. Frames whose
+        durations differ (``humanoid3d_roll`` has one frame of 0.032666 s among frames of
+        0.016666 s) are resampled to the median duration's rate, linearly (quaternions
+        normalised), and ``provenance["resampled_from"]`` holds the file's frame count.
 
     Raises
     ------
@@ -110,58 +122,124 @@ def read_deepmimic(path: str | Path, name: str | None = None) -> Motion:
         Naming the file and the frame when the layout is wrong.
     """
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise DataFormatError(f"{path}: not a DeepMimic JSON motion file ({err})") from err
+    doc = _load(path)
     if not isinstance(doc, dict) or "Frames" not in doc:
         raise DataFormatError(f"{path}: no 'Frames' list")
     frames = doc["Frames"]
     if not isinstance(frames, list) or len(frames) < 2:
         raise DataFormatError(f"{path}: 'Frames' must be a list of at least two frames")
+    loop = doc.get("Loop", "none")
+    if not isinstance(loop, str) or len(loop) > 40:
+        raise DataFormatError(f"{path}: 'Loop' must be a name such as \"wrap\" or \"none\"")
     for n, frame in enumerate(frames):
         if not isinstance(frame, list) or len(frame) != FRAME_WIDTH:
             got = len(frame) if isinstance(frame, list) else type(frame).__name__
             raise DataFormatError(f"{path}: frame {n} has {got} values, expected {FRAME_WIDTH}")
-    try:
-        data = np.asarray(frames, dtype=float)
-    except (TypeError, ValueError) as err:
-        raise DataFormatError(f"{path}: non-numeric value in 'Frames' ({err})") from err
+        if not all(type(v) is float or type(v) is int for v in frame):  # no bool, str, list
+            k, v = next((k, v) for k, v in enumerate(frame) if type(v) not in (float, int))
+            shown = json.dumps(v)[:40]
+            raise DataFormatError(f"{path}: frame {n} value {k} is {shown} "
+                                  f"({type(v).__name__}); expected a number")  # fmt: skip
+    data = np.asarray(frames, dtype=float)
     bad = np.argwhere(~np.isfinite(data))
     if bad.size:
         raise DataFormatError(f"{path}: frame {bad[0, 0]} value {bad[0, 1]} is not finite")
 
     durations = data[:-1, 0]
-    if np.any(durations <= 0):
-        raise DataFormatError(f"{path}: frame {int(np.argmax(durations <= 0))} has duration <= 0")
-    fps = 1.0 / float(np.median(durations))
-    if not 0.1 <= fps <= 1e4:
-        raise DataFormatError(f"{path}: frame duration {1 / fps:g} s: expected 1e-4 to 10 s")
+    wrong = np.flatnonzero(~((durations >= 1e-4) & (durations <= 10.0)))
+    if wrong.size:
+        raise DataFormatError(f"{path}: frame {wrong[0]} has duration {durations[wrong[0]]:g} "
+                              "s; expected 1e-4 to 10 s")  # fmt: skip
+    step = float(np.median(durations))
+    resampled = None
+    if np.abs(durations / step - 1.0).max() > 0.01:  # frames of different durations
+        resampled = data.shape[0]
+        data = _resample(path, data, step)
+    fps = 1.0 / step
     if abs(fps - round(fps)) < 0.01:  # durations are written with 6 digits: 0.016666 is 60 fps
         fps = float(round(fps))
-
     skel = deepmimic_skeleton()
     F = data.shape[0]
+    hinges = [start for start, kind in _LAYOUT.values() if kind == 1]
+    data[:, hinges] = np.deg2rad(check_angles(str(path), np.rad2deg(data[:, hinges]), fps,
+                                              np.array(hinges), repair))  # fmt: skip
     rot = np.broadcast_to(np.eye(3), (F, skel.n_joints, 3, 3)).copy()
     for joint, (start, kind) in _LAYOUT.items():
         j = skel.index(joint)
         if kind == 4:
             q = data[:, start : start + 4]
-            if np.any(np.linalg.norm(q, axis=1) < 1e-6):
-                frame = int(np.argmax(np.linalg.norm(q, axis=1) < 1e-6))
+            with np.errstate(over="ignore"):
+                norm = np.linalg.norm(q, axis=1)
+            if np.any(norm < 1e-6):
+                frame = int(np.argmax(norm < 1e-6))
                 raise DataFormatError(f"{path}: frame {frame}: zero quaternion for {joint}")
+            big = np.abs(q).max(axis=1) > MAX_QUAT_NORM
+            if big.any():
+                frame = int(np.argmax(big))
+                raise DataFormatError(f"{path}: frame {frame}: quaternion for {joint} has a "
+                                      f"component of {np.abs(q[frame]).max():g}; a rotation's "
+                                      f"norm is 1 (accepted up to {MAX_QUAT_NORM:g})")  # fmt: skip
             rot[:, j] = quat_to_matrix(q)
         else:
             rot[:, j] = axis_angle_matrix("Z", data[:, start])
     return Motion(
         skeleton=skel,
         fps=fps,
-        root_positions=check_positions(str(path), data[:, 1:4].copy(), fps, "the root"),
+        root_positions=check_positions(str(path), data[:, 1:4].copy(), fps, "the root",
+                                       repair=repair),
         rotations=rot,
         name=name or path.stem,
         provenance={
             "source": str(path),
             "format": "deepmimic",
-            "loop": str(doc.get("Loop", "none")),
+            "loop": loop,
+            **({} if resampled is None else {"resampled_from": resampled}),
         },
     )
+
+
+def _load(path: Path):
+    """The JSON document, its nesting checked before it is parsed and no int of more than
+    :data:`MAX_INT_DIGITS` digits (Python's int of 5000 digits fails, of 400 overflows)."""
+    raw = read_bytes(path)
+    b = np.frombuffer(raw, dtype=np.uint8)
+    opens = (b == ord("[")) | (b == ord("{"))
+    closes = (b == ord("]")) | (b == ord("}"))
+    depth = int(np.cumsum(opens.astype(np.int64) - closes).max()) if b.size else 0
+    if depth > MAX_DEPTH:
+        raise DataFormatError(f"{path}: brackets nested {depth} deep; a DeepMimic file nests "
+                              f"3 (accepted up to {MAX_DEPTH})")  # fmt: skip
+
+    def whole(token: str) -> int:
+        if len(token.lstrip("-")) > MAX_INT_DIGITS:
+            raise DataFormatError(f"{path}: an integer of {len(token)} digits ({token[:20]}"
+                                  f"...); accepted up to {MAX_INT_DIGITS}")  # fmt: skip
+        return int(token)
+
+    try:
+        return json.loads(raw.decode("utf-8"), parse_int=whole)
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as err:
+        raise DataFormatError(f"{path}: not a DeepMimic JSON motion file ({err})") from None
+
+
+def _resample(path: Path, data: np.ndarray, step: float) -> np.ndarray:
+    """Frames (F, 44) of varying durations, resampled every ``step`` seconds: linear
+    interpolation in time, quaternions sign-aligned and normalised (nlerp)."""
+    times = np.concatenate([[0.0], np.cumsum(data[:-1, 0])])
+    n = int(np.floor(times[-1] / step + 1e-6)) + 1
+    if n > 4 * len(data):
+        raise DataFormatError(f"{path}: frame durations vary from {data[:-1, 0].min():g} to "
+                              f"{data[:-1, 0].max():g} s: more than 4 frames at the median "
+                              "rate per frame of the file")  # fmt: skip
+    t = np.arange(n) * step
+    k = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
+    a = np.clip((t - times[k]) / (times[k + 1] - times[k]), 0.0, 1.0)[:, None]
+    out = data[k] * (1 - a) + data[k + 1] * a
+    for start, kind in _LAYOUT.values():
+        if kind == 4:
+            q0, q1 = data[k, start : start + 4], data[k + 1, start : start + 4]
+            q1 = np.where(np.sum(q0 * q1, axis=1, keepdims=True) < 0, -q1, q1)
+            q = q0 * (1 - a) + q1 * a
+            out[:, start : start + 4] = q / np.linalg.norm(q, axis=1, keepdims=True)
+    out[:, 0] = step
+    return out

@@ -198,8 +198,7 @@ def check_positions(
         score[np.isinf(pts).any(axis=1)] = np.inf
         score[np.isnan(score)] = -1.0 if gaps else np.inf
         value = pts[int(np.argmax(score))]
-        with np.errstate(over="ignore", invalid="ignore"):
-            shown = np.round(value, 3).tolist()
+        shown = [round(float(v), 3) for v in value]  # (numpy's round overflows at 1e308)
         raise DataFormatError(
             f"{source}: frame {f} (t = {f / fps:.3f} s): {what} at {shown} "
             f"m is physically impossible (non-finite, beyond {MAX_EXTENT_M:g} m, or faster "
