@@ -27,6 +27,7 @@ the rest skeleton, :func:`synergy_core.io.bvh.detect_units`) and axes as in the 
 
 from __future__ import annotations
 
+import math
 import zipfile
 from pathlib import Path
 
@@ -43,34 +44,77 @@ from synergy_core.io.plausible import check_positions
 KEYS = ("fps", "body_names", "body_positions", "body_rotations")
 RIGID_M = 0.005  # a child's origin moves less than this in its parent's frame, metres
 TIE_M = 1e-5  # parents this close in spread are equally rigid: the nearest wins
+#: Largest array read (bytes uncompressed): an hour at 120 Hz of 100 bodies is 1.4 GB.
+MAX_MEMBER_BYTES = 2 << 30
+# frames of the first pass of the tree inference (candidates for each body's parent)
+_PROBE_FRAMES = 8
 
 
 def is_body_npz(path: str | Path) -> bool:
     """Whether ``path`` is an ``.npz`` file with the keys of a body-frame motion (a folder
-    of one's own files may also hold other ``.npz`` files: models, crowd runs)."""
+    of one's own files may also hold other ``.npz`` files: models, crowd runs). Only the
+    zip directory is read."""
     try:
-        with np.load(path, allow_pickle=False) as doc:
-            return set(KEYS) <= set(doc.files)
-    except (OSError, ValueError, zipfile.BadZipFile):
+        with zipfile.ZipFile(path) as z:
+            return set(KEYS) <= {n.removesuffix(".npy") for n in z.namelist()}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError):
         return False
 
 
 def _arrays(path: Path) -> dict[str, np.ndarray]:
+    """The four arrays, each checked before any space is allocated for it: the member's
+    declared size against :data:`MAX_MEMBER_BYTES` (zip bombs) and its ``.npy`` header's
+    shape and dtype against that size (headers that lie)."""
     try:
-        with np.load(path, allow_pickle=False) as doc:
-            missing = [k for k in KEYS if k not in doc.files]
+        with zipfile.ZipFile(path) as z:
+            members = {n.removesuffix(".npy"): n for n in z.namelist()}
+            missing = [k for k in KEYS if k not in members]
             if missing:
                 raise DataFormatError(
                     f"{path}: not a body-frame motion file: no {', '.join(missing)} "
                     f"(expected keys {', '.join(KEYS)})"
                 )
-            return {k: doc[k] for k in KEYS}
-    except (OSError, ValueError, zipfile.BadZipFile) as err:
-        raise DataFormatError(f"{path}: not a NumPy .npz file ({err})") from err
+            return {k: _member(path, z, k, members[k]) for k in KEYS}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError, NotImplementedError) as err:
+        if isinstance(err, DataFormatError):
+            raise
+        raise DataFormatError(f"{path}: not a NumPy .npz file ({err})") from None
+
+
+def _member(path: Path, z: zipfile.ZipFile, key: str, member: str) -> np.ndarray:
+    info = z.getinfo(member)
+    if info.file_size > MAX_MEMBER_BYTES:
+        raise DataFormatError(f"{path}: {key} declares {info.file_size} bytes uncompressed "
+                              f"(limit {MAX_MEMBER_BYTES})")  # fmt: skip
+    with z.open(info) as f:
+        version = np.lib.format.read_magic(f)
+        if version == (1, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_1_0(f)
+        elif version == (2, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_2_0(f)
+        else:
+            raise DataFormatError(f"{path}: {key}: .npy format version {version} is not read")
+        if dtype.hasobject or dtype.names is not None or dtype.subdtype is not None:
+            raise DataFormatError(f"{path}: {key} has dtype {dtype}; expected plain numbers "
+                                  "or names")  # fmt: skip
+        nbytes = math.prod(shape) * dtype.itemsize  # Python ints: no overflow
+        if nbytes > info.file_size:
+            raise DataFormatError(f"{path}: {key}: the header declares shape {shape} of "
+                                  f"{dtype} ({nbytes} bytes); the member holds "
+                                  f"{info.file_size} bytes")  # fmt: skip
+        data = f.read(nbytes)
+    if len(data) != nbytes:
+        raise DataFormatError(f"{path}: {key}: truncated ({len(data)} of {nbytes} bytes)")
+    flat = np.frombuffer(data, dtype=dtype)
+    return flat.reshape(shape[::-1]).T if fortran else flat.reshape(shape)
 
 
 def _checked(path: Path, a: dict[str, np.ndarray]) -> tuple[float, tuple[str, ...]]:
-    names = tuple(str(n) for n in np.atleast_1d(a["body_names"]))
+    given = a["body_names"]
+    if given.dtype.kind not in "US" or given.ndim != 1:
+        raise DataFormatError(f"{path}: body_names must be a list of names, got "
+                              f"{given.dtype} of shape {given.shape}")  # fmt: skip
+    names = tuple(str(n) for n in given)
     B = len(names)
     pos, quat = a["body_positions"], a["body_rotations"]
     if B < 2 or len(set(names)) != B:
@@ -81,8 +125,8 @@ def _checked(path: Path, a: dict[str, np.ndarray]) -> tuple[float, tuple[str, ..
         raise DataFormatError(f"{path}: body_rotations must be {pos.shape[:2] + (4,)}, "
                               f"got {quat.shape}")
     for key in ("body_positions", "body_rotations"):
-        if not np.issubdtype(a[key].dtype, np.number):
-            raise DataFormatError(f"{path}: {key} is not numeric ({a[key].dtype})")
+        if a[key].dtype.kind not in "fiu":  # no bool, no complex (its imaginary part)
+            raise DataFormatError(f"{path}: {key} is not real numbers ({a[key].dtype})")
         bad = np.argwhere(~np.isfinite(a[key]))
         if bad.size:
             raise DataFormatError(f"{path}: {key}: frame {bad[0, 0]} body {names[bad[0, 1]]} "
@@ -92,26 +136,61 @@ def _checked(path: Path, a: dict[str, np.ndarray]) -> tuple[float, tuple[str, ..
         f, b = np.argwhere(norms < 1e-6)[0]
         raise DataFormatError(f"{path}: body_rotations: frame {f} body {names[b]}: zero "
                               "quaternion")
-    try:
-        fps = float(a["fps"])
-    except (TypeError, ValueError) as err:
-        raise DataFormatError(f"{path}: fps is not a number ({err})") from err
+    if a["fps"].dtype.kind not in "fiu" or a["fps"].size != 1:
+        raise DataFormatError(f"{path}: fps must be one number, got {a['fps'].dtype} of "
+                              f"shape {a['fps'].shape}")  # fmt: skip
+    fps = float(a["fps"].reshape(()))
     if not 0.1 <= fps <= 1e4:
         raise DataFormatError(f"{path}: fps {fps:g}: expected 0.1 to 10000 Hz")
     return fps, names
 
 
+def _spread(rot: np.ndarray, child: np.ndarray, bodies: np.ndarray):
+    """Offsets of ``child`` (F, 3) in the frames of ``bodies`` (rotations (F, k, 3, 3),
+    origins (F, k, 3)): their medians over the frames (k, 3) and spreads (k,), the
+    largest distance of a frame's offset from the median."""
+    local = np.einsum("fkij,fki->fkj", rot, child[:, None] - bodies)
+    centre = np.median(local, axis=0)
+    return centre, np.linalg.norm(local - centre, axis=-1).max(axis=0)
+
+
+def _steady(pos: np.ndarray, limit: float, block: int = 64):
+    """For each body j >= 1, the earlier bodies whose distance from it varies by at most
+    ``limit`` over the frames of ``pos`` (P, B, 3); computed ``block`` bodies at a time."""
+    B = pos.shape[1]
+    for j0 in range(1, B, block):
+        j1 = min(B, j0 + block)
+        dist = np.linalg.norm(pos[:, j0:j1, None] - pos[:, None, :j1], axis=-1)  # (P, b, j1)
+        steady = np.ptp(dist, axis=0) <= limit
+        steady &= np.arange(j1)[None] < np.arange(j0, j1)[:, None]
+        for i in range(j1 - j0):
+            yield j0 + i, np.flatnonzero(steady[i])
+
+
 def _tree(path: Path, names: tuple[str, ...], pos: np.ndarray, rot: np.ndarray):
-    """Parents (B,) and offsets (B, 3) of the rigid tree the bodies form."""
-    B = len(names)
+    """Parents (B,) and offsets (B, 3) of the rigid tree the bodies form.
+
+    Three passes per body, so that 3,000 bodies of 50 frames take seconds, not minutes
+    (every earlier body over every frame is O(B^2 F)). A body within ``s`` of a fixed
+    offset from its parent keeps its distance to it within ``2 s``: on
+    :data:`_PROBE_FRAMES` frames spread over the clip, only bodies whose distance varies
+    less are candidates. On those frames, a parent's spread is at most (1 + sqrt 3) times
+    its spread over all frames (each coordinate of the few frames' median lies within the
+    spread of the whole median): only bodies under that bound are checked on every
+    frame. The result is the same as checking every earlier body on every frame.
+    """
+    B, F = len(names), len(pos)
+    probe = np.unique(np.linspace(0, F - 1, min(F, _PROBE_FRAMES)).round().astype(int))
+    limit = (RIGID_M + TIE_M) * 1.01
+    few_pos, few_rot = pos[probe], rot[probe]
     parents = np.full(B, -1)
     offsets = np.zeros((B, 3))
-    for j in range(1, B):
-        # origin of body j in the frame of every earlier body k, per frame: (F, j, 3)
-        local = np.einsum("fkij,fki->fkj", rot[:, :j], pos[:, j, None] - pos[:, :j])
-        centre = np.median(local, axis=0)
-        spread = np.linalg.norm(local - centre, axis=-1).max(axis=0)
-        if spread.min() > RIGID_M:
+    for j, cand in _steady(few_pos, 2 * limit):
+        _, rough = _spread(few_rot[:, cand], few_pos[:, j], few_pos[:, cand])
+        cand = cand[rough <= (1 + np.sqrt(3)) * limit]
+        centre, spread = _spread(rot[:, cand], pos[:, j], pos[:, cand])
+        if not cand.size or spread.min() > RIGID_M:
+            centre, spread = _spread(rot[:, :j], pos[:, j], pos[:, :j])  # (an error: once)
             k = int(np.argmin(spread))
             raise DataFormatError(
                 f"{path}: body {names[j]} keeps no fixed offset from an earlier body (closest "
@@ -119,8 +198,8 @@ def _tree(path: Path, names: tuple[str, ...], pos: np.ndarray, rot: np.ndarray):
                 "before children"
             )
         rigid = np.flatnonzero(spread <= spread.min() + TIE_M)
-        k = int(rigid[np.argmin(np.linalg.norm(centre[rigid], axis=1))])
-        parents[j], offsets[j] = k, centre[k]
+        best = int(rigid[np.argmin(np.linalg.norm(centre[rigid], axis=1))])
+        parents[j], offsets[j] = cand[best], centre[best]
     return parents, offsets
 
 
