@@ -16,7 +16,12 @@ encoding) become NaN, are counted in ``Markers.gaps`` and reported with a
 
 from __future__ import annotations
 
+import io
+import json
 import os
+import signal
+import subprocess
+import sys
 import warnings
 from pathlib import Path
 
@@ -30,6 +35,8 @@ from synergy_core.io.given import given_units, given_up
 from synergy_core.io.plausible import check_positions
 
 UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254}
+#: Address space of the parsing child beyond 64 times the file's size (bytes).
+CHILD_MEMORY_BYTES = 4 << 30
 # (x, y, z) z-up -> (x, z, -y) y-up, and back
 _Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 
@@ -42,11 +49,40 @@ def _ezc3d():
     return require("ezc3d", "c3d", "reading and writing C3D marker files")
 
 
-def _parameter(c3d, group: str, name: str):
+def _parse(path: Path) -> tuple[np.ndarray, dict[str, list]]:
+    """Points (4, M, F) and ``POINT`` parameters of ``path``, parsed by ezc3d in a child
+    process (:mod:`synergy_core.io.c3d_child`) under a memory limit and a timeout, so that
+    a crash of the native parser is one line naming the file, not the end of the caller.
+
+    Raises
+    ------
+    DataFormatError
+    """
+    size = path.stat().st_size
+    limit = CHILD_MEMORY_BYTES + 64 * size
+    timeout = 20.0 + size / 1e6
+    # run as a script: the child imports numpy and ezc3d, not synergy_core (0.2 s less)
+    command = [sys.executable, str(Path(__file__).with_name("c3d_child.py")), str(path),
+               str(limit)]  # fmt: skip
     try:
-        return c3d["parameters"][group][name]["value"]
-    except KeyError:
-        return None
+        proc = subprocess.run(command, capture_output=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        raise DataFormatError(f"{path}: not a readable C3D file (ezc3d did not finish "
+                              f"reading it within {timeout:.0f} s)") from None  # fmt: skip
+    if proc.returncode < 0:
+        name = signal.Signals(-proc.returncode).name
+        raise DataFormatError(f"{path}: not a readable C3D file (ezc3d crashed reading it: "
+                              f"{name}; the file is corrupt)")  # fmt: skip
+    if proc.returncode != 0:
+        lines = proc.stderr.decode("utf-8", "replace").strip().splitlines() or ["no message"]
+        raise DataFormatError(f"{path}: not a readable C3D file ({lines[-1][:300]})")
+    head, _, body = proc.stdout.partition(b"\n")
+    params = json.loads(head)
+    return np.load(io.BytesIO(body), allow_pickle=False), params
+
+
+def _parameter(params: dict[str, list], group: str, name: str):
+    return params.get(name) if group == "POINT" else None
 
 
 def _check_not_truncated(path: Path) -> None:
@@ -114,13 +150,9 @@ def read_c3d(path: str | Path, up: str = "auto", repair: bool = False) -> Marker
     path = Path(path)
     if up not in ("auto", "y", "z"):
         raise DataFormatError(f"{path}: up must be 'auto', 'y' or 'z', got {up!r}")
-    ezc3d = _ezc3d()
+    _ezc3d()
     _check_not_truncated(path)
-    try:
-        c3d = ezc3d.c3d(str(path))
-    except Exception as err:  # ezc3d raises bare RuntimeError/IOError on corrupt files
-        raise DataFormatError(f"{path}: not a readable C3D file ({err})") from err
-    points = np.asarray(c3d["data"]["points"], dtype=float)  # (4, M, F)
+    points, c3d = _parse(path)  # (4, M, F) and the POINT parameters
     labels = [str(s).strip() for s in (_parameter(c3d, "POINT", "LABELS") or [])]
     for extra in ("LABELS2", "LABELS3", "LABELS4"):  # more than 255 markers
         labels += [str(s).strip() for s in (_parameter(c3d, "POINT", extra) or [])]

@@ -280,13 +280,42 @@ def load_source(source: str | Path) -> dict:
                 f"{path}: folder holds no motion files "
                 f"({', '.join(sorted(MOTION_SUFFIXES | MARKER_SUFFIXES))})"
             )
-        return {name: read_any(p) for name, p in clip_names(path, files).items()}
+        return _read_folder(path, files, read_any)
     if path.is_file():
         return {path.stem: read_any(path)}
     raise DataFormatError(
         f"{source}: neither a dataset name ({', '.join(sorted(registry()))}) nor an existing "
         "file or folder"
     )
+
+
+class SkippedFileWarning(UserWarning):
+    """A file of a folder could not be read and was left out; the message says why."""
+
+
+def _read_folder(folder: Path, files: list[Path], read) -> dict:
+    """Every file of a folder that reads; each one that does not (a corrupt take, a
+    crash of the C3D parser) is left out with a :class:`SkippedFileWarning` naming it.
+
+    Raises
+    ------
+    DataFormatError
+        When no file of the folder reads (the first file's error).
+    """
+    import warnings
+
+    clips, bad = {}, []
+    for name, p in clip_names(folder, files).items():
+        try:
+            clips[name] = read(p)
+        except DataFormatError as err:
+            bad.append(str(err))
+    if bad and not clips:
+        more = f" ({len(bad) - 1} more file(s) of {folder} fail too)" if len(bad) > 1 else ""
+        raise DataFormatError(bad[0] + more)
+    for message in bad:
+        warnings.warn(f"left out: {message}", SkippedFileWarning, stacklevel=3)
+    return clips
 
 
 def clip_names(folder: Path, files: list[Path]) -> dict[str, Path]:
