@@ -33,9 +33,14 @@ def _plain(value) -> list:
 def main(argv: list[str]) -> int:
     """Parse ``argv[0]`` with ezc3d, in at most ``argv[1]`` bytes of address space, and
     write its parameters and points to stdout."""
-    if len(argv) > 1:
+    if len(argv) > 1:  # (never above a limit the parent process already has)
         limit = int(argv[1])
-        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+        soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+        if hard != resource.RLIM_INFINITY:
+            limit = min(limit, hard)
+        if soft != resource.RLIM_INFINITY:
+            limit = min(limit, soft)
+        resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
     try:
         import ezc3d
 
