@@ -95,3 +95,16 @@ def test_deep_nesting_is_refused(tmp_path):
         lines += [f"JOINT j{j}", "{", "OFFSET 0 1 0"]
     lines += ["}"] * (n + 1) + ["MOTION", "Frames: 1", "Frame Time: 0.1", "0 0 0"]
     _refused(tmp_path, "\n".join(lines) + "\n", r"joints nested deeper than 256 levels")
+
+
+def test_few_bytes_cannot_declare_terabytes_of_rotations(tmp_path):
+    """Frames of one value for 9,001 joints: 10,000 short lines would be 6.5 GB of
+    rotation matrices; channel-less rigs cannot declare a billion frames either."""
+    lines = ["HIERARCHY", "ROOT r", "{", "OFFSET 0 0 0", "CHANNELS 1 Xrotation"]
+    for j in range(9000):
+        lines += [f"JOINT j{j}", "{", "OFFSET 0 1 0", "}"]
+    lines += ["}", "MOTION", "Frames: 10000", "Frame Time: 0.1"] + ["0"] * 10000
+    _refused(tmp_path, "\n".join(lines) + "\n",
+             r"10000 frames of 9001 joints would need 6.5 GB of rotations")  # fmt: skip
+    bare = "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\n}\nMOTION\nFrames: 1000000000\nFrame Time: 0.1\n"
+    _refused(tmp_path, bare, r"truncated: 'Frames:' declares 1000000000 frames, the file has 1 ")

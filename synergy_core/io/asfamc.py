@@ -33,7 +33,7 @@ from synergy_core.body.skeleton import Skeleton
 from synergy_core.errors import DataFormatError
 from synergy_core.io.given import given_units
 from synergy_core.io.plausible import MAX_ANGLE_DEG, MAX_EXTENT_M, check_angles, check_positions
-from synergy_core.io.syntax import MAX_DEPTH, decimal, read_bytes, whole
+from synergy_core.io.syntax import MAX_DEPTH, check_motion_size, decimal, read_bytes, whole
 
 INCH_M = 0.0254
 UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": INCH_M, "inch": INCH_M}
@@ -441,6 +441,7 @@ def read_asf_amc(asf_path: str | Path, amc_path: str | Path, fps: float = 120.0,
     values = _plausible(str(amc_path), asf, values, degrees, float(fps), scale, repair)
     to_rad = np.pi / 180.0 if degrees else 1.0
     F = len(next(iter(values.values())))
+    check_motion_size(amc_path, F, skel.n_joints)
     rot = np.broadcast_to(np.eye(3), (F, skel.n_joints, 3, 3)).copy()
     # root: translation and rotation channels in the order of ``root_order``
     root_vals = values["root"]

@@ -40,6 +40,7 @@ from synergy_core.errors import DataFormatError
 from synergy_core.io.bvh import UNIT_SCALES, detect_units
 from synergy_core.io.given import given_units
 from synergy_core.io.plausible import check_positions
+from synergy_core.io.syntax import check_motion_size
 
 KEYS = ("fps", "body_names", "body_positions", "body_rotations")
 RIGID_M = 0.005  # a child's origin moves less than this in its parent's frame, metres
@@ -235,6 +236,7 @@ def read_body_npz(path: str | Path, units: str = "auto", name: str | None = None
                               f"{', '.join(UNIT_SCALES)}")
     a = _arrays(path)
     fps, names = _checked(path, a)
+    check_motion_size(path, a["body_positions"].shape[0], len(names))
     pos = a["body_positions"].astype(float)
     world = quat_to_matrix(a["body_rotations"])  # normalised there
     parents, offsets = _tree(path, names, pos, world)

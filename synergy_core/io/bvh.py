@@ -52,7 +52,7 @@ from synergy_core.body.skeleton import Skeleton
 from synergy_core.errors import DataFormatError
 from synergy_core.io.given import given_units
 from synergy_core.io.plausible import MAX_ANGLE_DEG, check_angles, check_positions, repair_asked
-from synergy_core.io.syntax import MAX_DEPTH, decimal, read_bytes, whole
+from synergy_core.io.syntax import MAX_DEPTH, check_motion_size, decimal, read_bytes, whole
 
 CHANNEL_NAMES = tuple(f"{a}{kind}" for kind in ("position", "rotation") for a in "XYZ")
 _CANONICAL = {c.lower(): c for c in CHANNEL_NAMES}
@@ -134,6 +134,7 @@ def read_bvh(path: str | Path, units: str = "auto", repair: bool = False) -> Mot
     frames, frame_time, data_line, body = _parse_motion_header(path, raw, match.end(), motion_line)
     n_channels = sum(len(j.channels) for j in joints)
     values = _parse_frames(path, body, frames, n_channels, data_line, repair_asked(repair))
+    check_motion_size(path, frames, len(joints))  # (the frames are there: no longer declared)
     return _build_motion(path, joints, values, frame_time, units, repair)
 
 
@@ -308,8 +309,13 @@ def _parse_frames(path: Path, body: bytes | memoryview, frames: int, n_channels:
     Non-finite values are refused, or, with ``repair``, left to the angle and position
     checks of :func:`_build_motion`, which repair them."""
     buf = np.frombuffer(body, dtype=np.uint8)
-    # no space from the declared count before the data is there: a frame is a line
-    if n_channels and frames <= np.count_nonzero(buf == ord("\n")) + 1:
+    # no space from the declared count before the data is there: a frame is a line, a
+    # value at least one byte and its separator
+    lines = np.count_nonzero(buf == ord("\n")) + 1
+    if n_channels == 0 and frames > lines:
+        raise DataFormatError(f"{path}, line {first_line}: truncated: 'Frames:' declares "
+                              f"{frames} frames, the file has {lines} lines after it")  # fmt: skip
+    if n_channels and frames <= lines and frames * n_channels <= buf.size:
         from synergy_core.io.bvh_frames import parse_frames  # numba: loaded when reading
 
         values, ok = parse_frames(buf, frames, n_channels)

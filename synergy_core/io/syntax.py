@@ -26,6 +26,9 @@ MAX_FILE_BYTES = 2 << 30
 MAX_NUMBER_CHARS = 40
 #: Deepest nesting of brackets or blocks a reader follows.
 MAX_DEPTH = 256
+#: Most frames x joints of a motion read: 3.6 GB of rotation matrices; an hour at 120 Hz
+#: of a 100-joint rig is 43 million.
+MAX_FRAME_JOINTS = 50_000_000
 
 _DECIMAL = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 _SPECIAL = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
@@ -66,3 +69,19 @@ def read_bytes(path: Path, limit: int = MAX_FILE_BYTES) -> bytes:
         return path.read_bytes()
     except OSError as err:
         raise DataFormatError(f"{path}: cannot read file ({err.strerror or err})") from err
+
+
+def check_motion_size(path: Path, frames: int, joints: int) -> None:
+    """Refuse a motion of more than :data:`MAX_FRAME_JOINTS` frames x joints before its
+    rotations (72 bytes each) are allocated, saying how much it would need.
+
+    Raises
+    ------
+    DataFormatError
+    """
+    if frames * joints > MAX_FRAME_JOINTS:
+        raise DataFormatError(
+            f"{path}: {frames} frames of {joints} joints would need "
+            f"{frames * joints * 72 / 1e9:.1f} GB of rotations; at most {MAX_FRAME_JOINTS} "
+            "frames x joints are read"
+        )
