@@ -15,6 +15,7 @@ from __future__ import annotations
 import io
 import json
 import re
+import shutil
 import signal
 import sys
 import tempfile
@@ -323,6 +324,7 @@ def main(out: Path) -> int:
     fuzz_npz(batch)
     fuzz_c3d(batch)
     batch.report()
+    shutil.rmtree(batch.work)
     return 0
 
 
