@@ -148,3 +148,18 @@ def test_three_thousand_bodies_take_seconds_not_minutes(tmp_path):
     np.testing.assert_array_equal(motion.skeleton.parents, np.arange(-1, 2999))
     np.testing.assert_allclose(motion.skeleton.offsets[1:], [[0.0, 0.1, 0.0]] * 2999, atol=1e-9)
     assert took < 40.0, took  # about 2 s on a quiet 2-core machine
+
+
+def test_a_declared_size_over_the_real_limit_is_refused_unread(tmp_path, walk):
+    """The zip directory of a real file edited to declare 4 GB for one member (as an
+    11 MB zip bomb declares 4.47 GiB): refused by the 2 GiB limit before reading."""
+    path, _ = walk
+    raw = bytearray(path.read_bytes())
+    name = b"body_rotations.npy"
+    entry = raw.index(b"PK\x01\x02")
+    while raw[entry + 46 : entry + 46 + len(name)] != name:  # central directory entries
+        entry = raw.index(b"PK\x01\x02", entry + 4)
+    raw[entry + 24 : entry + 28] = (4_000_000_000).to_bytes(4, "little")
+    (tmp_path / "big.npz").write_bytes(bytes(raw))
+    _refused(tmp_path / "big.npz", r"body_rotations declares 4000000000 bytes uncompressed "
+                                   r"\(limit 2147483648\)")  # fmt: skip
