@@ -38,7 +38,11 @@ from pathlib import Path
 
 import numpy as np
 
+from experiments.eyetracking import KEYS as EYETRACKING_KEYS
+from experiments.eyetracking import check_eyetracking
 from experiments.ranges import check_numbers
+from experiments.triggers import KEYS as TRIGGER_KEYS
+from experiments.triggers import check_triggers
 from synergy_core import SynergyError
 
 
@@ -51,7 +55,8 @@ TABLES = {
     "experiment": {"name", "title", "seed", "response"},
     "participant": {"fields"},
     "display": {"refresh_hz", "refresh_tolerance", "width_cm", "distance_cm", "window",
-                "color", "photodiode", "photodiode_size_px", "stimulus_height_deg"},
+                "color", "photodiode", "photodiode_size_px", "stimulus_height_deg",
+                "monitor"},
     "stimuli": {"manifest", "batch", "dataset", "render", "factors", "styles", "design",
                 "live"},
     "factors": None,  # any manifest column
@@ -64,11 +69,14 @@ TABLES = {
     "response": {"keys", "method", "labels", "question", "layout", "target", "isi_s"},
     "staircase": {"factor", "method", "start", "steps", "n_up", "n_down", "n_trials"},
     "observer": {"rating", "choice", "yesno", "rt", "stimulus_seed"},
+    "triggers": TRIGGER_KEYS,
+    "eyetracking": EYETRACKING_KEYS,
 }  # fmt: skip
 DEFAULTS = {
     "display": {"refresh_hz": 60.0, "refresh_tolerance": 0.05, "width_cm": 53.0,
                 "distance_cm": 60.0, "window": "1024x768", "color": [-1.0, -1.0, -1.0],
-                "photodiode": False, "photodiode_size_px": 40, "stimulus_height_deg": 12.0},
+                "photodiode": False, "photodiode_size_px": 40, "stimulus_height_deg": 12.0,
+                "monitor": ""},
     "timeline": {"fixation_s": 0.5, "blank_s": 0.2, "response_window_s": 5.0,
                  "respond_during_stimulus": False, "feedback_s": 0.0},
     "instructions": {"text": "", "break_text": "Take a short break. Press space to go on.",
@@ -147,6 +155,9 @@ class ExperimentDesign:
     response_opts: dict
     staircase: dict
     observer: dict
+    triggers: dict = field(default_factory=dict)  # [triggers] ({} when absent)
+    eyetracking: dict = field(default_factory=dict)  # [eyetracking] ({} when absent)
+    monitor: object = None  # experiments.monitor.MonitorSpec of [display] monitor, or None
 
     def conditions(self) -> list[dict]:
         """Every crossing of the factor levels, in the order of the file.
@@ -327,6 +338,23 @@ def _staircase(path: Path, raw: dict, kind: str, factors: dict) -> dict:
     return s
 
 
+def _lab(path: Path, raw: dict, display: dict) -> dict:
+    """``[triggers]``, ``[eyetracking]`` and the ``[display] monitor`` file (relative to
+    the design), checked by their modules (``experiments.triggers``, ``.eyetracking``,
+    ``.monitor``)."""
+    from experiments.monitor import MonitorError, load_monitor
+
+    monitor = None
+    if display["monitor"]:
+        try:
+            monitor = load_monitor(path.parent / display["monitor"])
+        except MonitorError as err:
+            fail(path, "display.monitor", str(err))
+    eye = check_eyetracking(path, raw.get("eyetracking"))
+    return {"triggers": check_triggers(path, raw.get("triggers")), "eyetracking": eye,
+            "monitor": monitor}
+
+
 def load(path: str | Path, overrides: dict | None = None) -> ExperimentDesign:
     """Read and validate an experiment design TOML.
 
@@ -417,6 +445,7 @@ def load(path: str | Path, overrides: dict | None = None) -> ExperimentDesign:
         blocks=_blocks(path, raw), order=order, timeline=timeline,
         response_opts=_response(path, raw, kind, factors),
         staircase=_staircase(path, raw, kind, factors), observer=observer,
+        **_lab(path, raw, display),
     )  # fmt: skip
     from experiments.observer import SimulatedObserver
 

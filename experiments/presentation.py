@@ -85,15 +85,24 @@ class Display:
         core.rush(True)
         level = logging.console.level
         logging.console.setLevel(logging.ERROR)  # "no saved calibration": the design has it
-        mon = monitors.Monitor("synergy-lab", width=d["width_cm"], distance=d["distance_cm"],
-                               autoLog=False)  # fmt: skip
+        spec = design.monitor  # [display] monitor: a calibrated monitor file, or None
+        mon = monitors.Monitor(spec.name if spec else "synergy-lab", width=d["width_cm"],
+                               distance=d["distance_cm"], autoLog=False)  # fmt: skip
+        if spec is not None:
+            spec.geometry(mon)  # the gamma is applied after the window opened (see below)
         kwargs = {"size": size} if not full else {}
+        # checkTiming: PsychoPy measures the refresh itself (win.monitorFramePeriod);
+        # the session's own check (experiments.timing) still decides and stops on a mismatch
         self.win = visual.Window(fullscr=full, units="pix", monitor=mon, color=d["color"],
-                                 allowGUI=False, checkTiming=False, waitBlanking=True,
+                                 allowGUI=False, checkTiming=True, waitBlanking=True,
                                  **kwargs)  # fmt: skip
         logging.flush()  # messages are filtered when flushed
         logging.console.setLevel(level)
-        mon.setSizePix(list(self.win.size))
+        if spec is None:
+            mon.setSizePix(list(self.win.size))
+        else:  # sizes in degrees from the screen's own pixels per cm; gamma in software
+            spec.check_window(self.win.size, full)
+            spec.apply(mon)
         self.kb = keyboard.Keyboard(backend="ptb")
         self.mouse = event.Mouse(win=self.win)
         self.text = visual.TextStim(self.win, text="", height=24, wrapWidth=self.win.size[0] * 0.8)
@@ -110,6 +119,10 @@ class Display:
             )
         self.t_zero = core.getTime()
         self.last_flip = self.t_zero
+        self.triggers = None  # experiments.triggers.MarkerSender ([triggers]), set by the session
+        self.eye = None  # experiments.eyetracking.EyeTracker ([eyetracking]), set by the session
+        self.trial_info = (0, "")  # (trial, block) of the trial being presented, for markers
+        self.fixation_result = (None, None)  # (tries, ok) of the last gaze-contingent fixation
         self.refresh = self._measure()
         self.D = self.refresh.interval_s
         self.win.monitorFramePeriod = self.D  # live stimuli choose their synthesis step from it
@@ -136,10 +149,25 @@ class Display:
             (self.diode if stimulus else self.diode_black).draw()
         if not self.refresh.vsync:
             wait_until(target, self.core.getTime)
+        marks = self.triggers is not None and self.triggers.queued
+        if marks:  # sent right after the buffer swap, time-stamped there (LSL clock)
+            self.win.callOnFlip(self.triggers.fire)
         self.win.flip()
         t = self.core.getTime()
         self.last_flip = t
+        if marks:
+            self.triggers.flipped(t - self.t_zero)
         return t
+
+    def mark(self, kind: str) -> None:
+        """Send the marker ``kind`` (onset, offset, block) at the next flip."""
+        if self.triggers is not None:
+            self.triggers.queue(kind, *self.trial_info)
+
+    def mark_response(self, key_time: float | None) -> None:
+        """Send the response marker, time-stamped at the key-down time ``key_time``."""
+        if self.triggers is not None and key_time is not None:
+            self.triggers.send_at("response", *self.trial_info, key_time, self.t_zero)
 
     def screen(self, text: str, wait_key: str | None, answer_after_s: float | None) -> None:
         """Show a text screen; wait for ``wait_key`` (typed by xdotool when injecting)."""
@@ -185,6 +213,11 @@ class Display:
             frames.append((trial, len(frames), t - self.t_zero, ms, dropped, content, phase))
 
         stim.prepare(self.win)
+        self.trial_info = (trial, self.trial_info[1])
+        if self.eye is not None:  # gaze-contingent fixation ([eyetracking])
+            from experiments.eyetracking import fixation_check
+
+            self.fixation_result = fixation_check(self, self.eye, trial, log)
         self._timed(lambda: self.fixation.draw(), tl["fixation_s"], "fixation", log)
         respond_now = tl["respond_during_stimulus"]
         keys = list(opts["keys"])
@@ -194,6 +227,7 @@ class Display:
         t0, k, flips = target, 0, []
         response, key_time, injected = None, None, False
         live_keys, seen = list(getattr(stim, "interactive_keys", ())), set()
+        self.mark("onset")
         while k * self.D < stim.duration_s:
             if live_keys:  # late poll: a key is shown at the next flip (latency < 1.5 D)
                 from experiments.live.selftest import poll_keys
@@ -216,6 +250,7 @@ class Display:
                     break
             target = self.predicted_flip()
             k = int(round((target - t0) / self.D))
+        self.mark("offset")
         offset = self._timed(lambda: None, tl["blank_s"], "blank", log)
         stim.close()
         stats = stimulus_stats([None if f[3] is None else f[3] / 1e3 for f in frames
@@ -227,6 +262,8 @@ class Display:
             response, key_time, r_onset = self._respond(answer, target_side, injected, log)
         else:
             r_onset = t0
+        if answer is None or self.inject:  # a direct answer has no key press to mark
+            self.mark_response(key_time)
         rt = None if key_time is None else key_time - t0
         if tl["feedback_s"] > 0 and target_side is not None and response is not None:
             self.text.text = "correct" if response == target_side else "wrong"

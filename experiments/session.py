@@ -193,6 +193,9 @@ class Session:
             from experiments.live.design import columns as live_columns
 
             cols += [c for c in live_columns(self.design.stimuli["live"]) if c not in cols]
+        from experiments.labhooks import columns as lab_columns
+
+        cols += [c for c in lab_columns(self.design) if c not in cols]
         return cols
 
     def _rows_for(self, condition: dict) -> list[dict]:
@@ -392,7 +395,22 @@ class Session:
                 "refresh_hz_expected": d.display["refresh_hz"], "vsync": display.refresh.vsync,
                 "paced_to_nominal": not display.refresh.vsync, "refresh_interval_s": display.D,
                 "window": list(display.win.size), "xvfb": xvfb, "simulated": False,
-                "photodiode": d.display["photodiode"]}  # fmt: skip
+                "photodiode": d.display["photodiode"],
+                "monitor": None if d.monitor is None else d.monitor.sidecar()}  # fmt: skip
+        from experiments.labhooks import LabHooks
+
+        lab = LabHooks(self, display)  # [triggers], [eyetracking]
+        try:
+            rows = self._trials(display, info | lab.sidecar(), answered_by, lab)
+        finally:
+            lab.close()
+        self.writer.close()
+        self.sidecar(info | lab.sidecar(), completed=True)
+        display.screen(d.instructions["end_text"], None, None)
+        return rows
+
+    def _trials(self, display, info: dict, answered_by: str, lab) -> list[dict]:
+        d = self.design
         self.sidecar(info, completed=False)
         auto = 0.05 if self.observer is not None else None
         if d.instructions["text"] and not self.completed:
@@ -404,11 +422,10 @@ class Session:
             if self.staircase is not None:
                 self._staircase_plan(plan)
             stim = self.make_stimulus(plan)
+            lab.before_trial(plan)
             result = display.present(plan.trial.index, stim, self.answer(plan), plan.target_side)
-            rows.append(self.finish_trial(plan, result, answered_by, stim.extra_columns()))
-        self.writer.close()
-        self.sidecar(info, completed=True)
-        display.screen(d.instructions["end_text"], None, None)
+            extras = stim.extra_columns() | lab.after_trial(plan)
+            rows.append(self.finish_trial(plan, result, answered_by, extras))
         return rows
 
     def make_stimulus(self, plan: TrialPlan):

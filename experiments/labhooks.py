@@ -1,0 +1,103 @@
+"""The lab devices of a session: event markers, the eye tracker, the monitor record.
+
+:class:`LabHooks` is what ``Session.run`` calls around each trial when the design has a
+``[triggers]`` or ``[eyetracking]`` table: it opens the marker sender
+(``experiments.triggers``) and the ioHub eye tracker (``experiments.eyetracking``) on the
+session's ``Display``, queues the block-start marker and runs the calibration before each
+block, writes the trial's markers to the events file and the tracker's samples to
+``sourcedata/`` before the trial row is committed, and gives the sidecar its entries.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+#: Trial columns added by an eye-tracked design.
+EYE_COLUMNS = ("fixation_tries", "fixation_ok")
+
+
+def columns(design) -> list[str]:
+    """Trial TSV columns the design's lab tables add."""
+    return list(EYE_COLUMNS) if design.eyetracking else []
+
+
+class LabHooks:
+    """Markers, eye tracker and their files for one run of a session.
+
+    Parameters
+    ----------
+    session : experiments.session.Session
+    display : experiments.presentation.Display
+    """
+
+    def __init__(self, session, display):
+        self.session, self.display = session, display
+        design = session.design
+        paths = session.paths
+        self.events = None
+        self.block = None
+        done = {row["trial"] for row in session.completed}
+        if design.triggers:
+            from experiments.triggers import EventsFile, MarkerSender
+
+            display.triggers = MarkerSender(design.triggers, display.core.getTime)
+            self.events = EventsFile(paths.folder, paths.stem, done if session.resume else None,
+                                     durable=session.durable)  # fmt: skip
+            self.events.write_sidecar(display.triggers.sidecar(display.t_zero))
+        if design.eyetracking:
+            from experiments.eyetracking import EyeTracker
+
+            root = Path(paths.folder).parent.parent.parent  # the dataset (sub-P/ses-S/beh)
+            sub, ses = Path(paths.folder).parent.parent.name, Path(paths.folder).parent.name
+            folder = root / "sourcedata" / sub / ses / "eyetrack"
+            display.eye = EyeTracker(design.eyetracking, display.win, folder, paths.stem,
+                                     display.t_zero)  # fmt: skip
+        if display.triggers is not None:
+            display.triggers.wait_for_consumer()
+
+    def sidecar(self) -> dict:
+        """Entries of the beh sidecar's ``Display`` and top level."""
+        d = self.display
+        out = {}
+        if d.triggers is not None:
+            out["Triggers"] = d.triggers.sidecar(d.t_zero) | {"events": self.events.path.name}
+        if d.eye is not None:
+            out["EyeTracking"] = d.eye.sidecar()
+        return out
+
+    def before_trial(self, plan) -> None:
+        """Block start: the marker at the next flip, the calibration (``calibrate = block``)."""
+        d = self.display
+        trial = plan.trial
+        d.trial_info = (trial.index, trial.block)
+        if trial.block == self.block:
+            return
+        self.block = trial.block
+        if d.eye is not None and d.eye.spec["calibrate"] == "block":
+            d.eye.calibrate(trial.index, d.core.getTime, press_space=self.session.observer
+                            is not None)  # fmt: skip
+            d.last_flip = d.core.getTime()
+        d.mark("block")
+
+    def after_trial(self, plan) -> dict:
+        """Write the trial's markers and gaze data; the extra trial columns."""
+        d = self.display
+        if self.events is not None:
+            self.events.write(d.triggers.take())
+        extras = {}
+        if d.eye is not None:
+            d.eye.drain(plan.trial.index)
+            tries, ok = d.fixation_result
+            extras = {"fixation_tries": tries, "fixation_ok": ok}
+        return extras
+
+    def close(self) -> None:
+        d = self.display
+        try:
+            if d.eye is not None:
+                d.eye.close()
+        finally:
+            if d.triggers is not None:
+                d.triggers.close()
+            if self.events is not None:
+                self.events.close()
