@@ -44,6 +44,8 @@ CODES = {"onset": 1, "offset": 2, "response": 3, "block": 4}
 #: Marker kind -> ``trial_type`` of the events file.
 TRIAL_TYPES = {"block": "block_start", "onset": "stimulus_onset", "offset": "stimulus_offset",
                "response": "response"}  # fmt: skip
+#: Seconds an LSL outlet with a recorder stays open after the last marker.
+LINGER_S = 0.5
 EVENT_COLUMNS = ("onset", "duration", "trial_type", "value", "trial", "block", "lsl_time_s")
 
 
@@ -183,12 +185,26 @@ def _parallel(spec: dict):
 
 
 def _serial(spec: dict):
+    """PsychoPy's ``SerialDevice`` (pyserial) on the port; a trigger box sends no reply.
+
+    ``SerialDevice`` counts a port as opened only once the device answered its
+    ``isAwake`` probe (with ``checkAwake=False`` it refuses every port): a write-only
+    trigger input is awake as soon as the port is open.
+    """
     from psychopy.hardware.serialdevice import SerialDevice
 
-    dev = SerialDevice(port=spec["port"], baudrate=spec["baudrate"], eol=b"",
-                       checkAwake=False)  # fmt: skip
-    if dev.com is None:
-        raise TriggerError(f"[triggers] port {spec['port']!r}: cannot open the serial port")
+    class TriggerPort(SerialDevice):
+        name = "serial trigger port"
+
+        def isAwake(self) -> bool:
+            return bool(self.com is not None and self.com.is_open)
+
+    try:
+        dev = TriggerPort(port=spec["port"], baudrate=spec["baudrate"], eol=b"",
+                          pauseDuration=0.0)  # fmt: skip
+    except Exception as err:  # DeviceNotConnectedError, SerialException
+        raise TriggerError(f"[triggers] port {spec['port']!r}: cannot open the serial port "
+                           f"({err})") from None  # fmt: skip
 
     def write(code: int) -> None:
         dev.sendMessage(int(code), autoLog=False)
@@ -304,6 +320,10 @@ class MarkerSender:
             self.port.close()
         if self.device is not None and hasattr(self.device, "close"):
             self.device.close()
+        if self.outlet is not None and self.outlet.have_consumers():
+            import time
+
+            time.sleep(LINGER_S)  # liblsl sends asynchronously: let the last markers out
         self.outlet = None
 
 
