@@ -56,7 +56,7 @@ TABLES = {
     "participant": {"fields"},
     "display": {"refresh_hz", "refresh_tolerance", "width_cm", "distance_cm", "window",
                 "color", "photodiode", "photodiode_size_px", "stimulus_height_deg",
-                "monitor"},
+                "monitor", "dot_luminance_cd_m2"},
     "stimuli": {"manifest", "batch", "dataset", "render", "factors", "styles", "design",
                 "live"},
     "factors": None,  # any manifest column
@@ -350,6 +350,15 @@ def _lab(path: Path, raw: dict, display: dict) -> dict:
             monitor = load_monitor(path.parent / display["monitor"])
         except MonitorError as err:
             fail(path, "display.monitor", str(err))
+    lum = display.get("dot_luminance_cd_m2")
+    if lum is not None:
+        if monitor is None:
+            fail(path, "display.dot_luminance_cd_m2", "needs [display] monitor (a calibrated "
+                 "monitor file) to turn cd/m^2 into a colour")  # fmt: skip
+        try:
+            monitor.check_luminance(lum)
+        except MonitorError as err:
+            fail(path, "display.dot_luminance_cd_m2", str(err))
     eye = check_eyetracking(path, raw.get("eyetracking"))
     return {"triggers": check_triggers(path, raw.get("triggers")), "eyetracking": eye,
             "monitor": monitor}

@@ -59,6 +59,9 @@ class LabHooks:
         """Entries of the beh sidecar's ``Display`` and top level."""
         d = self.display
         out = {}
+        if d.dot_colour is not None:
+            out["dot_luminance_cd_m2"] = d.design.display["dot_luminance_cd_m2"]
+            out["dot_colour_rgb"] = list(d.dot_colour)
         if d.triggers is not None:
             out["Triggers"] = d.triggers.sidecar(d.t_zero) | {"events": self.events.path.name}
         if d.eye is not None:

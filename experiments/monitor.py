@@ -10,8 +10,8 @@ A monitor file (``[display] monitor = "lab.toml"`` in a design, relative to the 
     gamma = 2.2              # or a measured table:
     # gamma_table = { levels = [0.0, 0.25, 0.5, 0.75, 1.0],
     #                 luminance = [0.4, 6.1, 27.0, 66.3, 121.0] }   # cd/m^2
-    luminance_min = 0.4      # cd/m^2 at colour value -1 (black)
-    luminance_max = 121.0    # cd/m^2 at colour value +1 (white)
+    min_luminance_cd_m2 = 0.4   # at colour value -1 (black)
+    max_luminance_cd_m2 = 121.0 # at colour value +1 (white)
 
 :func:`load_monitor` is psychopy-free (``synergy experiment check`` validates it);
 :meth:`MonitorSpec.apply` writes it into a ``psychopy.monitors.Monitor`` (setWidth,
@@ -20,6 +20,10 @@ setDistance, setSizePix, setGammaGrid with the gamma fitted by PsychoPy's
 luminance in cd/m^2 into PsychoPy's colour value through that gamma (the Monitor's
 ``lineariseLums``). The window's own gamma ramp is left as the system has it: the
 linearisation is done in software, for the luminances a design asks for.
+
+The keys are those of ``stimuli.monitor`` (the renderer's ``--monitor`` file), so one
+file with a gamma number serves both; a measured ``gamma_table`` and the luminance range
+are required here (a calibrated display), where the renderer assumes defaults.
 """
 
 from __future__ import annotations
@@ -33,14 +37,14 @@ from synergy_core import SynergyError
 from synergy_core.config import RangeError, check
 
 KEYS = {"name", "width_cm", "distance_cm", "resolution", "gamma", "gamma_table",
-        "luminance_min", "luminance_max"}  # fmt: skip
+        "min_luminance_cd_m2", "max_luminance_cd_m2"}  # fmt: skip
 #: Key -> (lowest, highest, lowest excluded).
 RANGES = {
     "width_cm": (0.0, 1000.0, True),
     "distance_cm": (0.0, 10000.0, True),
     "gamma": (0.1, 10.0, False),
-    "luminance_min": (0.0, 100000.0, False),
-    "luminance_max": (0.0, 100000.0, True),
+    "min_luminance_cd_m2": (0.0, 100000.0, False),
+    "max_luminance_cd_m2": (0.0, 100000.0, True),
 }
 
 
@@ -76,7 +80,8 @@ class MonitorSpec:
         The gamma of ``L = Lmin + (Lmax - Lmin) v**gamma`` (v = level 0..1), given or
         fitted to ``gamma_table`` by PsychoPy's ``GammaCalculator``.
     luminance_min, luminance_max : float
-        cd/m^2 at black and white.
+        cd/m^2 at black and white (file keys ``min_luminance_cd_m2``,
+        ``max_luminance_cd_m2``, as in ``stimuli.monitor``).
     table : tuple of (levels, luminance) or None
         The measured gamma table, when one was given.
     """
@@ -132,16 +137,22 @@ class MonitorSpec:
         self.apply(mon)
         return mon
 
+    def check_luminance(self, luminance) -> None:
+        """Raise :class:`MonitorError` unless ``luminance`` (cd/m^2) is in the range."""
+        lo, hi = self.luminance_min, self.luminance_max
+        number = isinstance(luminance, int | float) and not isinstance(luminance, bool)
+        if not (number and math.isfinite(luminance) and lo <= luminance <= hi):
+            raise MonitorError(f"{self.path}: a luminance of {luminance!r} cd/m^2 is outside "
+                               f"this monitor's range [{lo:g}, {hi:g}]")  # fmt: skip
+
     def colour(self, luminance: float, mon=None) -> float:
         """PsychoPy colour value (-1..1) that shows ``luminance`` cd/m^2.
 
         Through the Monitor's ``lineariseLums`` (inverse gamma); a luminance outside
         the monitor's range raises :class:`MonitorError` naming it.
         """
+        self.check_luminance(luminance)
         lo, hi = self.luminance_min, self.luminance_max
-        if not (math.isfinite(luminance) and lo <= luminance <= hi):
-            raise MonitorError(f"{self.path}: a luminance of {luminance!r} cd/m^2 is outside "
-                               f"this monitor's range [{lo:g}, {hi:g}]")  # fmt: skip
         mon = mon or self.monitor()
         fraction = (float(luminance) - lo) / (hi - lo)  # lineariseLums takes 0..1 of the range
         level = float(mon.lineariseLums([fraction])[0])
@@ -158,8 +169,8 @@ class MonitorSpec:
         """What the session sidecar records of the monitor used."""
         out = {"file": self.path.name, "name": self.name, "width_cm": self.width_cm,
                "distance_cm": self.distance_cm, "resolution": list(self.resolution),
-               "gamma": self.gamma, "luminance_min_cd_m2": self.luminance_min,
-               "luminance_max_cd_m2": self.luminance_max}  # fmt: skip
+               "gamma": self.gamma, "min_luminance_cd_m2": self.luminance_min,
+               "max_luminance_cd_m2": self.luminance_max}  # fmt: skip
         if self.table is not None:
             out["gamma_table"] = {"levels": list(self.table[0]),
                                   "luminance": list(self.table[1])}  # fmt: skip
@@ -232,17 +243,19 @@ def load_monitor(path: str | Path) -> MonitorSpec:
     table = None
     if "gamma_table" in m:
         table = _table(path, m["gamma_table"])
-        for key, value in (("luminance_min", table[1][0]), ("luminance_max", table[1][-1])):
+        ends = (("min_luminance_cd_m2", table[1][0]), ("max_luminance_cd_m2", table[1][-1]))
+        for key, value in ends:
             given = values.setdefault(key, value)
             if abs(given - value) > 0.01 * max(abs(value), 1e-9):
                 _fail(path, key, f"{given:g} disagrees with the gamma table's {value:g} cd/m^2")
         gamma = _fit_gamma(*table)
     else:
         gamma = values["gamma"]
-        for key in ("luminance_min", "luminance_max"):
+        for key in ("min_luminance_cd_m2", "max_luminance_cd_m2"):
             if key not in values:
                 _fail(path, key, "missing (cd/m^2, measured with a photometer)")
-    if values["luminance_max"] <= values["luminance_min"]:
-        _fail(path, "luminance_max", "must be above luminance_min")
-    return MonitorSpec(path, name, values["width_cm"], values["distance_cm"], res, gamma,
-                       values["luminance_min"], values["luminance_max"], table)  # fmt: skip
+    if values["max_luminance_cd_m2"] <= values["min_luminance_cd_m2"]:
+        _fail(path, "max_luminance_cd_m2", "must be above min_luminance_cd_m2")
+    lo, hi = values["min_luminance_cd_m2"], values["max_luminance_cd_m2"]
+    return MonitorSpec(path, name, values["width_cm"], values["distance_cm"], res, gamma, lo, hi,
+                       table)  # fmt: skip

@@ -103,6 +103,8 @@ class Display:
         else:  # sizes in degrees from the screen's own pixels per cm; gamma in software
             spec.check_window(self.win.size, full)
             spec.apply(mon)
+        lum = d.get("dot_luminance_cd_m2")  # point-light dots: cd/m^2 through the gamma
+        self.dot_colour = None if lum is None else (spec.colour(lum, mon),) * 3
         self.kb = keyboard.Keyboard(backend="ptb")
         self.mouse = event.Mouse(win=self.win)
         self.text = visual.TextStim(self.win, text="", height=24, wrapWidth=self.win.size[0] * 0.8)
@@ -212,6 +214,8 @@ class Display:
             ms = None if iv is None else iv * 1e3
             frames.append((trial, len(frames), t - self.t_zero, ms, dropped, content, phase))
 
+        if self.dot_colour is not None and hasattr(stim, "dot_colour"):
+            stim.dot_colour = self.dot_colour
         stim.prepare(self.win)
         self.trial_info = (trial, self.trial_info[1])
         if self.eye is not None:  # gaze-contingent fixation ([eyetracking])

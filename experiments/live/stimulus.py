@@ -106,6 +106,9 @@ def _ms() -> float:
 class LiveStimulus(abc.ABC):
     """Common part of the live stimuli (see the module text).
 
+    ``dot_colour`` (PsychoPy rgb, default white) is set by the presenter from the design's
+    ``[display] dot_luminance_cd_m2`` through the calibrated monitor.
+
     Parameters
     ----------
     duration_s : float
@@ -130,6 +133,8 @@ class LiveStimulus(abc.ABC):
     record : bool
         Keep ``trace``: (content time, shown joint positions (N, J, 3)) of every draw.
     """
+
+    dot_colour: tuple = (1.0, 1.0, 1.0)
 
     def __init__(self, duration_s: float, mode: str = "pointlight", render: str = "offscreen",
                  fields=(Field(),), in_place: bool = False, dot_deg: float = 0.25, look=None,
@@ -233,6 +238,7 @@ class LiveStimulus(abc.ABC):
                                                                       or 0), preview, 1.0 / D,
                                     eye=view.eye)  # fmt: skip
                 drawer = PointLightDrawer(win, view, content, len(members), self.dot_deg,
+                                          colour=self.dot_colour,
                                           frame_of=self.content_frame)  # fmt: skip
             else:
                 from stimuli.render import Look

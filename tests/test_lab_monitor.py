@@ -1,0 +1,99 @@
+"""Calibrated displays: the monitor TOML, its checks, PsychoPy's Monitor and the gamma.
+
+The gamma table is synthetic (``lab_support``: luminances of a display of known gamma),
+the ground truth the fitted gamma and the luminance -> colour -> luminance round trip are
+checked against.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from lab_support import GAMMA, LUM_MAX, LUM_MIN, lab_design, monitor_text
+
+from experiments.monitor import MonitorError, load_monitor
+from synergy_core.cli import main
+
+
+@pytest.mark.parametrize(
+    "replace,key",
+    [
+        ({"width_cm = 53.0": "width_cm = 53.0\nheight = 3"}, "[monitor.height] unknown key"),
+        ({"width_cm = 53.0\n": ""}, "[monitor.width_cm] missing"),
+        ({"distance_cm = 57.0": "distance_cm = -5.0"}, "[monitor.distance_cm]"),
+        ({"distance_cm = 57.0": 'distance_cm = "far"'}, "[monitor.distance_cm] must be a number"),
+        ({"[1920, 1080]": "[1920]"}, "[monitor.resolution] must be [width, height]"),
+        ({"[1920, 1080]": "[1920.5, 1080]"}, "[monitor.resolution]"),
+        ({"resolution": "gamma = 2.2\nresolution"}, "[monitor.gamma] give either gamma"),
+        ({"levels = [0.000000,": "levels = [0.1,"}, "[monitor.gamma_table.levels] must start"),
+        ({"luminance = [0.400000,": "luminance = [200.0,"}, "[monitor.gamma_table.luminance]"),
+        ({"resolution": "max_luminance_cd_m2 = 50.0\nresolution"},
+         "[monitor.max_luminance_cd_m2] 50"),
+    ],
+)  # fmt: skip
+def test_bad_monitor_file_is_refused_with_one_line(tmp_path, capsys, replace, key):
+    design = lab_design(tmp_path, "")
+    mon = tmp_path / "lab-monitor.toml"
+    mon.write_text(monitor_text(**replace))
+    with pytest.raises(MonitorError) as err:
+        load_monitor(mon)
+    assert str(mon) in str(err.value) and key in str(err.value)
+    assert main(["experiment", "check", str(design)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "[display.monitor]" in lines[0] and key in lines[0]
+
+
+def test_gamma_number_file_needs_the_luminance_range_and_serves_the_renderer(tmp_path):
+    from stimuli.monitor import load_monitor as load_for_renderer
+
+    mon = tmp_path / "m.toml"
+    mon.write_text('[monitor]\nwidth_cm = 40.0\ndistance_cm = 60.0\nresolution = [800, 600]\n'
+                   "gamma = 2.2\nmax_luminance_cd_m2 = 90.0\n")  # fmt: skip
+    with pytest.raises(MonitorError, match=r"\[monitor.min_luminance_cd_m2\] missing"):
+        load_monitor(mon)
+    mon.write_text(mon.read_text() + "min_luminance_cd_m2 = 0.5\n")
+    spec = load_monitor(mon)
+    assert spec.gamma == 2.2 and spec.name == "m" and spec.table is None
+    renderer = load_for_renderer(mon)  # the same file, read by `stimuli render --monitor`
+    for lum in (0.5, 10.0, 45.0, 90.0):  # same gamma model: same level (0..255)
+        assert renderer.level_of(lum) == round(255 * (spec.colour(lum) + 1) / 2)
+
+
+def test_gamma_table_feeds_psychopy_monitor_and_round_trips(tmp_path):
+    mon_path = tmp_path / "lab.toml"
+    mon_path.write_text(monitor_text())
+    spec = load_monitor(mon_path)
+    assert spec.gamma == pytest.approx(GAMMA, abs=0.01)  # PsychoPy's GammaCalculator fit
+    assert (spec.luminance_min, spec.luminance_max) == pytest.approx((LUM_MIN, LUM_MAX))
+    mon = spec.monitor()
+    assert mon.getWidth() == 53.0 and mon.getDistance() == 57.0
+    assert list(mon.getSizePix()) == [1920, 1080]
+    grid = mon.getGammaGrid()
+    assert grid[0, :3] == pytest.approx([LUM_MIN, LUM_MAX, spec.gamma])
+    # luminance -> colour value (lineariseLums) -> luminance (gammaFun): round trip
+    lums = np.linspace(LUM_MIN, LUM_MAX, 25)
+    colours = [spec.colour(float(v), mon) for v in lums]
+    assert colours[0] == pytest.approx(-1.0) and colours[-1] == pytest.approx(1.0)
+    assert np.all(np.diff(colours) > 0)
+    back = [spec.luminance(c) for c in colours]
+    assert back == pytest.approx(list(lums), rel=1e-5, abs=1e-5)
+    # against the ground truth display: the colour of each measured luminance is its level
+    levels, measured = spec.table
+    for level, lum in zip(levels, measured, strict=True):
+        assert (spec.colour(lum, mon) + 1) / 2 == pytest.approx(level, abs=2e-3)
+    # a uniform 50 cd/m^2 is not a colour value of 0 on a gamma display
+    assert spec.colour(50.0, mon) != pytest.approx(2 * 50 / LUM_MAX - 1, abs=0.05)
+    with pytest.raises(MonitorError, match=r"500.0 cd/m\^2 is outside this monitor's range"):
+        spec.colour(500.0, mon)
+
+
+def test_design_check_reads_the_monitor_file(tmp_path, capsys):
+    design = lab_design(tmp_path, "")
+    assert main(["experiment", "check", str(design)]) == 0
+    from experiments.design import load
+
+    d = load(design)
+    assert d.monitor.name == "testlab" and d.monitor.sidecar()["gamma_table"]["levels"][-1] == 1
+    (tmp_path / "lab-monitor.toml").unlink()
+    assert main(["experiment", "check", str(design)]) == 2
+    assert "monitor file not found" in capsys.readouterr().err
