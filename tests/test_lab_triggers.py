@@ -15,9 +15,10 @@ import os
 import struct
 import subprocess
 import time
+from pathlib import Path
 
 import pytest
-from experiments_support import SYNERGY, read_tsv
+from experiments_support import ROOT, SYNERGY, read_tsv
 from lab_support import lab_design, session_files
 from xvfb_display import xvfb_display  # noqa: F401
 
@@ -109,6 +110,25 @@ def test_lsl_inlet_receives_every_marker_at_the_flip(tmp_path, xvfb_display):  #
         assert rt == pytest.approx(float(r["rt_s"]), abs=1e-5)
     side = json.loads(f["events_json"].read_text())
     assert set(EVENT_COLUMNS) <= set(side) and side["Triggers"]["backend"] == "lsl"
+    _validator_accepts(out, [f["events"], f["events_json"]])
+
+
+def _validator_accepts(root, files) -> None:
+    """The official BIDS validator reports nothing about ``files`` (valid BIDS names
+    and contents); the dataset description is the ``bids`` layout's, written here if the
+    session did not."""
+    validator = ROOT / ".tools" / "bids" / "node_modules" / ".bin" / "bids-validator"
+    assert validator.exists(), "run `bash bootstrap.sh test` (installs the validator)"
+    desc = root / "dataset_description.json"
+    if not desc.exists():
+        desc.write_text('{"Name": "lab markers", "BIDSVersion": "1.9.0"}')
+    run = subprocess.run([str(validator), str(root), "--json"], capture_output=True,
+                         text=True, timeout=300)  # fmt: skip
+    report = json.loads(run.stdout)
+    named = {Path(x["file"]["relativePath"]).name for kind in ("errors", "warnings")
+             for issue in report["issues"][kind] for x in issue["files"]
+             if x.get("file")}  # fmt: skip
+    assert named.isdisjoint({Path(p).name for p in files}), named
 
 
 def _spec(tmp_path, table: str) -> dict:
@@ -205,3 +225,22 @@ def test_unopenable_parallel_port_is_one_line(tmp_path):
     spec = _spec(tmp_path, {"backend": "parallel", "address": str(tmp_path / "none")})
     with pytest.raises(TriggerError, match=r"\[triggers\] address .*cannot open the parallel"):
         MarkerSender(spec, core.getTime)
+
+
+def test_resumed_events_file_keeps_only_committed_trials(tmp_path):
+    """A killed session's markers of its unfinished trial (and a cut line) are dropped."""
+    from experiments.triggers import EventsFile, Marker
+
+    ev = EventsFile(tmp_path, "sub-1_ses-1_task-t")
+    ev.write([Marker("block", 4, 1, "main", 10.0, 0.5), Marker("onset", 1, 1, "main", 10.2, 0.7)])
+    ev.write([Marker("onset", 1, 2, "main", 12.0, 2.5)])
+    ev.close()
+    with open(ev.path, "a") as f:
+        f.write("3.0\t0.000000\tstimulus_off")  # killed mid-line
+    again = EventsFile(tmp_path, "sub-1_ses-1_task-t", done={"1"})
+    again.write([Marker("onset", 1, 2, "main", 20.0, 1.0)])
+    again.close()
+    rows = read_tsv(again.path)
+    assert [(r["trial"], r["trial_type"]) for r in rows] == [
+        ("1", "block_start"), ("1", "stimulus_onset"), ("2", "stimulus_onset")]  # fmt: skip
+    assert rows[-1]["lsl_time_s"] == "20.000000"
