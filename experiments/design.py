@@ -7,7 +7,8 @@ A design (see ``experiments/naturalness-rating.toml``)::
 
     [experiment]   name (BIDS task label), seed, response = rating | 2afc | yesno | staircase
     [participant]  fields asked in the dialog, e.g. { age = "", handedness = ["right", "left"] }
-    [display]      refresh_hz, width_cm, distance_cm, window, color, photodiode ...
+    [display]      refresh_hz, width_cm, distance_cm, window, color, photodiode ...,
+                   monitor (a calibrated monitor file, ``experiments.monitor``)
     [stimuli]      manifest = "stim/manifest.csv"   (a ``synergy stimuli batch`` output)
                    or batch = "naturalness" + render / factors overrides (generated on first use;
                    its models learned on dataset = a dataset name or a folder of one's own files)
@@ -20,6 +21,8 @@ A design (see ``experiments/naturalness-rating.toml``)::
     [response]     kind-specific: keys, method, labels, question, layout, target, isi_s
     [staircase]    factor, method (updown | questplus), start, steps, n_up, n_down, n_trials
     [observer]     the simulated observer's parameters (``experiments.observer``)
+    [triggers]     event markers: backend, codes, pulse_ms (``experiments.triggers``)
+    [eyetracking]  ioHub eye tracker, fixation check (``experiments.eyetracking``)
 
 Trial order (per participant and session): the conditions (factor levels crossed) are
 repeated per block and shuffled with a seed derived from the design seed, the
