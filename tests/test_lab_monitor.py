@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from lab_support import GAMMA, LUM_MAX, LUM_MIN, lab_design, monitor_text
+from xvfb_display import xvfb_display  # noqa: F401
 
 from experiments.monitor import MonitorError, load_monitor
 from synergy_core.cli import main
@@ -97,3 +98,64 @@ def test_design_check_reads_the_monitor_file(tmp_path, capsys):
     (tmp_path / "lab-monitor.toml").unlink()
     assert main(["experiment", "check", str(design)]) == 2
     assert "monitor file not found" in capsys.readouterr().err
+
+
+def test_dot_luminance_needs_a_monitor_and_its_range(tmp_path, capsys):
+    design = lab_design(tmp_path, "")
+    for value, key in (("30.0", None), ("500.0", "outside this monitor's range")):
+        assert main(["experiment", "check", str(design), "--set",
+                     f"display.dot_luminance_cd_m2={value}"]) == (0 if key is None else 2)
+        if key:
+            assert key in capsys.readouterr().err
+    assert main(["experiment", "check", str(design), "--set", 'display.monitor=""', "--set",
+                 "display.dot_luminance_cd_m2=30.0"]) == 2  # fmt: skip
+    assert "needs [display] monitor" in capsys.readouterr().err
+
+
+def test_live_point_light_dots_show_their_luminance(tmp_path, xvfb_display):  # noqa: F811
+    """A live crowd session (point lights) with dot_luminance_cd_m2 = 30 on the gamma-2.3
+    monitor: the screen (grabbed from Xvfb) shows the dots at the level of 30 cd/m^2."""
+    import os
+    import subprocess
+
+    from experiments_support import ROOT, SYNERGY
+    from PIL import ImageGrab
+
+    text = (ROOT / "experiments" / "crowd-synchrony.toml").read_text()
+    for many in ("repeats = 4", "repeats = 3", "repeats = 2"):
+        text = text.replace(many, "repeats = 1")
+    design = tmp_path / "dots.toml"
+    design.write_text(text)
+    (tmp_path / "lab-monitor.toml").write_text(monitor_text())
+    out = tmp_path / "data"
+    proc = subprocess.Popen([*SYNERGY, "experiment", "run", str(design), "--participant", "1",
+                             "--out", str(out), "--window", "640x480", "--simulate", "2",
+                             "--set", 'display.monitor="lab-monitor.toml"',
+                             "--set", "display.dot_luminance_cd_m2=30.0",
+                             "--set", "stimuli.live.duration_s=1.5",
+                             "--set", "timeline.response_window_s=1.0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    maxima = []
+    try:
+        while proc.poll() is None:
+            shot = np.asarray(ImageGrab.grab(bbox=(640, 300, 1280, 780),
+                                             xdisplay=os.environ["DISPLAY"]).convert("L"))
+            top = int(shot.max())
+            maxima.append((top, int((shot == top).sum())))
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err[-3000:]
+    spec = load_monitor(tmp_path / "lab-monitor.toml")
+    level = round(255 * (spec.colour(30.0) + 1) / 2)
+    assert 120 < level < 160  # 30 of 118 cd/m^2 at gamma 2.3: far from white (255)
+    dots = [(top, n) for top, n in maxima if abs(top - level) <= 1 and n >= 20]
+    assert len(dots) >= 3, maxima  # stimulus frames: the brightest pixels are the dots
+    import json
+
+    beh = next((out / "sub-1" / "ses-1" / "beh").glob("*_beh.json"))
+    meta = json.loads(beh.read_text())["Display"]
+    assert meta["dot_luminance_cd_m2"] == 30.0
+    assert meta["dot_colour_rgb"] == pytest.approx([spec.colour(30.0)] * 3)
+    assert meta["monitor"]["name"] == "testlab"
