@@ -149,13 +149,17 @@ class EyeTracker:
         Session start on PsychoPy's clock (times in the files are from it).
     """
 
-    def __init__(self, spec: dict, win, folder: Path, stem: str, t_zero: float):
+    def __init__(self, spec: dict, win, folder: Path, stem: str, t_zero: float,
+                 done: set | None = None):  # fmt: skip
         from psychopy.iohub import launchHubServer
 
         self.spec, self.win, self.t_zero = spec, win, t_zero
         folder.mkdir(parents=True, exist_ok=True)
         self.samples_path = folder / f"{stem}_gaze.tsv.gz"
         self.events_path = folder / f"{stem}_gazeevents.tsv"
+        if done is not None:  # resuming: the unfinished trial's rows go (it runs again)
+            keep_trials(self.samples_path, done)
+            keep_trials(self.events_path, done)
         try:
             self.io = launchHubServer(window=win, **device_config(spec))
         except Exception as err:  # ioHub reports device failures as many types
@@ -294,6 +298,46 @@ class EyeTracker:
             self.io.quit()
 
 
+def _whole_members(data: bytes) -> bytes:
+    """The text of the complete gzip members of ``data`` (a member cut by a kill: none)."""
+    import zlib
+
+    out = b""
+    while data:
+        member = zlib.decompressobj(wbits=31)
+        try:
+            text = member.decompress(data)
+        except zlib.error:
+            break
+        if not member.eof:
+            break
+        out += text
+        data = member.unused_data
+    return out
+
+
+def keep_trials(path: Path, done: set) -> None:
+    """Keep the header and the rows of trials in ``done`` (column 2) of a gaze file.
+
+    Rows of an unfinished trial and a line cut by a kill are dropped; the file is
+    rewritten atomically (gzip stays gzip). Nothing happens when ``path`` does not exist.
+    """
+    from synergy_core.atomic import atomic_path
+
+    if not path.exists():
+        return
+    gz = path.suffix == ".gz"
+    raw = _whole_members(path.read_bytes()) if gz else path.read_bytes()
+    lines = raw.decode(errors="replace").split("\n")
+    lines = lines[:-1]  # the last piece has no newline: empty, or cut
+    width = len(lines[0].split("\t")) if lines else 0
+    keep = lines[:1] + [ln for ln in lines[1:]
+                        if len(ln.split("\t")) == width and ln.split("\t")[1] in done]  # fmt: skip
+    text = "".join(ln + "\n" for ln in keep).encode()
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(gzip.compress(text) if gz else text)
+
+
 def fixation_check(display, eye: EyeTracker, trial: int, log) -> tuple[int, bool]:
     """Show the cross until the gaze stays within R deg for T ms; repeat up to max tries.
 
@@ -311,6 +355,10 @@ def fixation_check(display, eye: EyeTracker, trial: int, log) -> tuple[int, bool
         while True:
             display.fixation.draw()
             t = display.flip(display.predicted_flip())
+            if display.kb.getKeys(["escape"], waitRelease=True):
+                from experiments.presentation import SessionAborted
+
+                raise SessionAborted
             log(t, "fixation_check", None)
             began = t if began is None else began
             gaze = eye.gaze()

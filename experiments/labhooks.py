@@ -51,7 +51,7 @@ class LabHooks:
             sub, ses = Path(paths.folder).parent.parent.name, Path(paths.folder).parent.name
             folder = root / "sourcedata" / sub / ses / "eyetrack"
             display.eye = EyeTracker(design.eyetracking, display.win, folder, paths.stem,
-                                     display.t_zero)  # fmt: skip
+                                     display.t_zero, done if session.resume else None)  # fmt: skip
         if display.triggers is not None:
             display.triggers.wait_for_consumer()
 

@@ -116,3 +116,24 @@ def test_fixation_held_away_repeats_the_fixation(tmp_path, xvfb_display):  # noq
         assert (float(e["gaze_x_px"]) ** 2 + float(e["gaze_y_px"]) ** 2) ** 0.5 > 100
     assert "calibration" not in [e["event"] for e in events]
     assert len(samples) > 20
+
+
+def test_resumed_gaze_files_keep_only_committed_trials(tmp_path):
+    """After a kill: the unfinished trial's samples (and a cut gzip member) are dropped."""
+    from experiments.eyetracking import keep_trials
+
+    gaze = tmp_path / "g_gaze.tsv.gz"
+    member = lambda rows: gzip.compress("".join(r + "\n" for r in rows).encode())  # noqa: E731
+    header = "\t".join(SAMPLE_COLUMNS)
+    with open(gaze, "wb") as f:
+        f.write(member([header]) + member(["1.0\t1\t0\t0\t5\t0", "1.1\t1\t1\t1\t5\t0"]))
+        f.write(member(["2.0\t2\t0\t0\t5\t0"]))
+        f.write(member(["3.0\t3\t0\t0\t5\t0"])[:-6])  # killed while writing
+    keep_trials(gaze, {"1"})
+    with gzip.open(gaze, "rt") as f:
+        assert f.read().splitlines() == [header, "1.0\t1\t0\t0\t5\t0", "1.1\t1\t1\t1\t5\t0"]
+    events = tmp_path / "g_gazeevents.tsv"
+    events.write_text("\t".join(EVENT_COLUMNS) + "\n1.0\t1\tfixation_ok\t0.2\t0\t0\ttry 1\n"
+                      "2.0\t2\tfixation_failed\t0.6\t300\t200\ttry 1\n2.5\t2\tfix")  # fmt: skip
+    keep_trials(events, {"1", "3"})
+    assert [r["trial"] for r in read_tsv(events)] == ["1"]
