@@ -244,3 +244,36 @@ def test_resumed_events_file_keeps_only_committed_trials(tmp_path):
     assert [(r["trial"], r["trial_type"]) for r in rows] == [
         ("1", "block_start"), ("1", "stimulus_onset"), ("2", "stimulus_onset")]  # fmt: skip
     assert rows[-1]["lsl_time_s"] == "20.000000"
+
+
+def test_sigkill_then_resume_gives_each_trial_its_markers_once(tmp_path, xvfb_display):  # noqa: F811
+    import signal
+
+    design = lab_design(tmp_path, '[triggers]\nbackend = "lsl"\nstream_name = "kill-test"\n',
+                        repeats=3)  # fmt: skip
+    out = tmp_path / "data"
+    args = [*SYNERGY, "experiment", "run", str(design), "--participant", "1", "--out", str(out),
+            "--simulate", "5", "--simulate-input", "xdotool", "--window", "400x300"]
+    f = session_files(out, "1")
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 180
+    while time.monotonic() < deadline and (not f["beh"].exists() or len(read_tsv(f["beh"])) < 2):
+        time.sleep(0.02)
+    time.sleep(0.3)  # into the next trial: its markers are sent, not committed
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert 2 <= len(read_tsv(f["beh"])) < 6
+    resumed = subprocess.run([*args, "--resume"], capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    trials, events = read_tsv(f["beh"]), read_tsv(f["events"])
+    assert [r["trial"] for r in trials] == [str(i) for i in range(1, 7)]
+    for r in trials:
+        mine = [e["trial_type"] for e in events if e["trial"] == r["trial"]]
+        assert sorted(set(mine) - {"block_start"}) == ["response", "stimulus_offset",
+                                                        "stimulus_onset"]  # fmt: skip
+        assert len(mine) == len(set(mine))  # once each
+    # the block starts again where the resumed run started
+    starts = [e["trial"] for e in events if e["trial_type"] == "block_start"]
+    assert starts[0] == "1" and len(starts) == 2
+    lsl = [float(e["lsl_time_s"]) for e in events]
+    assert lsl == sorted(lsl)  # one clock across both runs
