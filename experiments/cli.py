@@ -158,6 +158,9 @@ def _run(args) -> int:
     check_label("session", args.session)
     stimset = resolve(design)
     check_factors(design, stimset)
+    from experiments.labhooks import check_devices
+
+    check_devices(design)  # eye tracker plugin, trigger port: before the window
     import os
 
     simulate = args.simulate

@@ -16,6 +16,41 @@ from pathlib import Path
 EYE_COLUMNS = ("fixation_tries", "fixation_ok")
 
 
+#: Eye tracker -> the PsychoPy plugin (import name, pip name) its ioHub device needs.
+PLUGINS = {
+    "eyelink": ("psychopy_eyetracker_sr_research", "psychopy-eyetracker-sr-research"),
+    "tobii": ("psychopy_eyetracker_tobii", "psychopy-eyetracker-tobii"),
+    "gazepoint": ("psychopy_eyetracker_gazepoint", "psychopy-eyetracker-gazepoint"),
+}
+
+
+def check_devices(design) -> None:
+    """Before the window opens: the eye tracker's plugin is installed, a port node exists.
+
+    Raises
+    ------
+    experiments.eyetracking.EyeTrackingError, experiments.triggers.TriggerError
+        One line naming the design key and what is missing.
+    """
+    import importlib.util
+
+    eye = design.eyetracking
+    if eye and eye["device"] in PLUGINS:
+        module, package = PLUGINS[eye["device"]]
+        if importlib.util.find_spec(module) is None:
+            from experiments.eyetracking import EyeTrackingError
+
+            raise EyeTrackingError(f"{design.path}: [eyetracking] device {eye['device']!r} "
+                                   f"needs PsychoPy's plugin: pip install {package}")  # fmt: skip
+    t = design.triggers
+    node = {"parallel": t.get("address"), "serial": t.get("port")}.get(t.get("backend"))
+    if isinstance(node, str) and node.startswith("/") and not Path(node).exists():
+        from experiments.triggers import TriggerError
+
+        key = "address" if t["backend"] == "parallel" else "port"
+        raise TriggerError(f"{design.path}: [triggers] {key} {node!r}: no such device")
+
+
 def columns(design) -> list[str]:
     """Trial TSV columns the design's lab tables add."""
     return list(EYE_COLUMNS) if design.eyetracking else []

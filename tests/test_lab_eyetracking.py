@@ -137,3 +137,15 @@ def test_resumed_gaze_files_keep_only_committed_trials(tmp_path):
                       "2.0\t2\tfixation_failed\t0.6\t300\t200\ttry 1\n2.5\t2\tfix")  # fmt: skip
     keep_trials(events, {"1", "3"})
     assert [r["trial"] for r in read_tsv(events)] == ["1"]
+
+
+def test_tracker_without_its_plugin_stops_before_the_window(tmp_path, capsys):
+    """EyeLink's ioHub device needs PsychoPy's SR Research plugin (not installed here)."""
+    design = lab_design(tmp_path, '[eyetracking]\ndevice = "eyelink"\n')
+    out = tmp_path / "data"
+    code = main(["experiment", "run", str(design), "--participant", "1", "--out", str(out),
+                 "--simulate", "1"])  # fmt: skip
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(lines) == 1
+    assert "[eyetracking] device 'eyelink' needs" in lines[0]
+    assert "psychopy-eyetracker-sr-research" in lines[0] and not out.exists()

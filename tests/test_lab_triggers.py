@@ -277,3 +277,15 @@ def test_sigkill_then_resume_gives_each_trial_its_markers_once(tmp_path, xvfb_di
     assert starts[0] == "1" and len(starts) == 2
     lsl = [float(e["lsl_time_s"]) for e in events]
     assert lsl == sorted(lsl)  # one clock across both runs
+
+
+def test_missing_port_stops_before_the_window(tmp_path, capsys):
+    for table, key in (('backend = "parallel"\naddress = "/dev/parport-none"', "address"),
+                       ('backend = "serial"\nport = "/dev/ttyUSB-none"', "port")):  # fmt: skip
+        design = lab_design(tmp_path, f"[triggers]\n{table}\n")
+        out = tmp_path / "data"
+        code = main(["experiment", "run", str(design), "--participant", "1", "--out", str(out),
+                     "--simulate", "1"])  # fmt: skip
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert code == 2 and len(lines) == 1 and f"[triggers] {key} '/dev/" in lines[0]
+        assert "no such device" in lines[0] and not out.exists()
