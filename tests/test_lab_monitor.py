@@ -159,3 +159,17 @@ def test_live_point_light_dots_show_their_luminance(tmp_path, xvfb_display):  # 
     assert meta["dot_luminance_cd_m2"] == 30.0
     assert meta["dot_colour_rgb"] == pytest.approx([spec.colour(30.0)] * 3)
     assert meta["monitor"]["name"] == "testlab"
+
+
+def test_full_screen_of_another_resolution_stops_the_session(tmp_path, xvfb_display):  # noqa: F811
+    """The Xvfb screen is 1920x1080; a monitor file saying 1280x1024 would put every size in
+    degrees wrong: one line, exit 2."""
+    from experiments_support import synergy
+
+    design = lab_design(tmp_path, "")
+    (tmp_path / "lab-monitor.toml").write_text(monitor_text(**{"[1920, 1080]": "[1280, 1024]"}))
+    run = synergy("experiment", "run", design, "--participant", "1", "--out", tmp_path / "d",
+                  "--simulate", "1", "--window", "fullscreen")  # fmt: skip
+    assert run.returncode == 2, run.stderr[-2000:]
+    last = run.stderr.strip().splitlines()[-1]
+    assert "[monitor.resolution] is 1280x1024 but the screen is 1920x1080" in last
