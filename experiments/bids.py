@@ -53,6 +53,8 @@ DESCRIPTIONS = {
     "target_side": ("2AFC: where the target was (left/right; first/second = left/right)", None),
     "staircase_intensity": ("Level of the staircase factor the staircase asked for", None),
     "answered_by": ("human, or simulated (direct) / simulated-xdotool (injected input)", None),
+    "fixation_tries": ("[eyetracking]: tries of the gaze-contingent fixation check", None),
+    "fixation_ok": ("[eyetracking]: 1 if the gaze held the cross, 0 if every try failed", None),
 }  # fmt: skip
 _LABEL = re.compile(r"^[A-Za-z0-9]+$")
 

@@ -100,8 +100,10 @@ def test_mousegaze_session_records_gaze_and_passes_the_fixation(tmp_path, xvfb_d
         check = [fr for fr in frames if fr["trial"] == r["trial"]
                  and fr["phase"] == "fixation_check"]  # fmt: skip
         assert check and float(check[-1]["flip_s"]) < float(r["onset_s"])
-    meta = json.loads(f["json"].read_text())["Display"]["EyeTracking"]
+    side = json.loads(f["json"].read_text())
+    meta = side["Display"]["EyeTracking"]
     assert meta["device"] == "mousegaze" and meta["samples"].endswith("_gaze.tsv.gz")
+    assert "fixation check" in side["fixation_tries"]["Description"]
 
 
 def test_fixation_held_away_repeats_the_fixation(tmp_path, xvfb_display):  # noqa: F811
