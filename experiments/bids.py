@@ -222,7 +222,7 @@ def write_sidecar(paths: SessionPaths, columns: list[str], factors: dict, top: d
         "flip_s": "flip time from the session start, s", "interval_ms": "since the previous flip",
         "dropped": "refreshes missed before this flip (0 = on time)",
         "content_time_s": "content time k*D shown by a stimulus frame (DESIGN.md 7), else n/a",
-        "phase": "fixation | stimulus | blank | response | feedback",
+        "phase": "fixation | stimulus | blank | response | feedback | fixation_check",
     }  # fmt: skip
     doc.update(top)
     with atomic_path(paths.sidecar) as tmp:

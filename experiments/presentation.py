@@ -251,6 +251,7 @@ class Display:
             if respond_now:
                 response, key_time = self._poll(keys, stim, len(flips))
                 if response is not None:
+                    self.mark_response(key_time)  # sent as soon as it is read
                     break
             target = self.predicted_flip()
             k = int(round((target - t0) / self.D))
@@ -264,10 +265,9 @@ class Display:
             response, key_time = answer.value, r_onset + answer.rt_s
         elif response is None:
             response, key_time, r_onset = self._respond(answer, target_side, injected, log)
+            self.mark_response(key_time)  # a direct answer (above) has no key press to mark
         else:
             r_onset = t0
-        if answer is None or self.inject:  # a direct answer has no key press to mark
-            self.mark_response(key_time)
         rt = None if key_time is None else key_time - t0
         if tl["feedback_s"] > 0 and target_side is not None and response is not None:
             self.text.text = "correct" if response == target_side else "wrong"
