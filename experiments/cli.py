@@ -82,6 +82,9 @@ def _check(args) -> int:
     n = design.practice_trials + design.n_main_trials()
     print(f"{design.path}: valid ({design.response}, {len(design.conditions())} conditions)")
     print(f"trials: {n} ({design.practice_trials} practice + {design.n_main_trials()} main)")
+    from experiments.labhooks import describe
+
+    print("".join(f"{line}\n" for line in describe(design)), end="")
     if "live" in design.stimuli:
         duration = design.stimuli["live"]["duration_s"]
         print("stimuli: synthesised live during each trial")

@@ -51,6 +51,29 @@ def check_devices(design) -> None:
         raise TriggerError(f"{design.path}: [triggers] {key} {node!r}: no such device")
 
 
+def describe(design) -> list[str]:
+    """Lines ``synergy experiment check`` prints about the design's lab tables."""
+    out = []
+    t, e, m = design.triggers, design.eyetracking, design.monitor
+    if t:
+        codes = ", ".join(f"{k} {v}" for k, v in t["codes"].items())
+        where = {"lsl": f"LSL stream {t['stream_name']!r}", "parallel": f"parallel port "
+                 f"{t['address']!r}", "serial": f"serial port {t['port']!r}",
+                 "none": "events file only"}[t["backend"]]  # fmt: skip
+        out.append(f"markers: {where} (codes {codes})")
+    if e:
+        when = "before each block" if e["calibrate"] == "block" else "never"
+        out.append(f"eye tracking: {e['device']}, calibration {when}, fixation within "
+                   f"{e['fixation_radius_deg']:g} deg for {e['fixation_ms']:g} ms, "
+                   f"{e['max_tries']} tries")  # fmt: skip
+    if m is not None:
+        kind = "fitted to the measured table" if m.table else "given"
+        out.append(f"monitor: {m.name} ({m.path.name}), {m.width_cm:g} cm at {m.distance_cm:g}"
+                   f" cm, {m.resolution[0]}x{m.resolution[1]}, gamma {m.gamma:.2f} ({kind}), "
+                   f"{m.luminance_min:g}-{m.luminance_max:g} cd/m^2")  # fmt: skip
+    return out
+
+
 def columns(design) -> list[str]:
     """Trial TSV columns the design's lab tables add."""
     return list(EYE_COLUMNS) if design.eyetracking else []

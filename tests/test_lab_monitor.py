@@ -89,8 +89,15 @@ def test_gamma_table_feeds_psychopy_monitor_and_round_trips(tmp_path):
 
 
 def test_design_check_reads_the_monitor_file(tmp_path, capsys):
-    design = lab_design(tmp_path, "")
+    design = lab_design(tmp_path, '[triggers]\nbackend = "lsl"\ncodes = { onset = 9 }\n'
+                        '[eyetracking]\ndevice = "mousegaze"\nmax_tries = 2\n')  # fmt: skip
     assert main(["experiment", "check", str(design)]) == 0
+    printed = capsys.readouterr().out
+    assert "markers: LSL stream 'synergy-markers' (codes onset 9, offset 2" in printed
+    assert "eye tracking: mousegaze, calibration before each block" in printed
+    assert "2 tries" in printed
+    assert f"monitor: testlab (lab-monitor.toml), 53 cm at 57 cm, 1920x1080, gamma {GAMMA:.2f}" \
+        in printed  # fmt: skip
     from experiments.design import load
 
     d = load(design)
