@@ -58,6 +58,8 @@ DESCRIPTIONS = {
     "target_side": ("2AFC: where the target was (left/right; first/second = left/right)", None),
     "staircase_intensity": ("Level of the staircase factor the staircase asked for", None),
     "answered_by": ("human, or simulated (direct) / simulated-xdotool (injected input)", None),
+    "fixation_tries": ("[eyetracking]: tries of the gaze-contingent fixation check", None),
+    "fixation_ok": ("[eyetracking]: 1 if the gaze held the cross, 0 if every try failed", None),
 }  # fmt: skip
 _LABEL = re.compile(r"[A-Za-z0-9]+")  # matched whole (fullmatch: no newline)
 
@@ -247,7 +249,7 @@ FRAME_DESCRIPTIONS = {
     "content_time_s": ("Content time k*D shown by a stimulus frame, else n/a", "s"),
     "phase": ("Trial phase of the flip", None),
 }  # fmt: skip
-PHASES = ("fixation", "stimulus", "blank", "response", "feedback")
+PHASES = ("fixation", "stimulus", "blank", "response", "feedback", "fixation_check")
 
 
 def _described(desc: str, units: str | None) -> dict:

@@ -101,6 +101,9 @@ def _check(args) -> int:
     n = design.practice_trials + design.n_main_trials()
     print(f"{design.path}: valid ({design.response}, {len(design.conditions())} conditions)")
     print(f"trials: {n} ({design.practice_trials} practice + {design.n_main_trials()} main)")
+    from experiments.labhooks import describe
+
+    print("".join(f"{line}\n" for line in describe(design)), end="")
     if "live" in design.stimuli:
         duration = design.stimuli["live"]["duration_s"]
         print("stimuli: synthesised live during each trial")
@@ -193,6 +196,9 @@ def _run(args) -> int:
     given = parse_info(args.participant_info, dict(design.participant_fields))
     stimset = resolve(design)
     check_factors(design, stimset)
+    from experiments.labhooks import check_devices
+
+    check_devices(design)  # eye tracker plugin, trigger port: before the window
     import os
 
     simulate = args.simulate

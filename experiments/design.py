@@ -9,7 +9,8 @@ A design (see ``experiments/naturalness-rating.toml``)::
                    response = rating | 2afc | nafc | yesno | staircase,
                    title, authors and dataset_name (BIDS dataset_description.json)
     [participant]  fields asked in the dialog, e.g. { age = "", handedness = ["right", "left"] }
-    [display]      refresh_hz, width_cm, distance_cm, window, color, photodiode ...
+    [display]      refresh_hz, width_cm, distance_cm, window, color, photodiode ...,
+                   monitor (a calibrated monitor file, ``experiments.monitor``)
     [stimuli]      manifest = "stim/manifest.csv"   (a ``synergy stimuli batch`` output)
                    or batch = "naturalness" + render / factors overrides (generated on first use;
                    its models learned on dataset = a dataset name or a folder of one's own files)
@@ -28,6 +29,8 @@ A design (see ``experiments/naturalness-rating.toml``)::
     [staircase]    factor, method (updown | questplus), start, steps, n_up, n_down, n_trials,
                    stairs (interleaved staircases), interleave
     [observer]     the simulated observer's parameters (``experiments.observer``)
+    [triggers]     event markers: backend, codes, pulse_ms (``experiments.triggers``)
+    [eyetracking]  ioHub eye tracker, fixation check (``experiments.eyetracking``)
 
 Trial order (per participant and session): the conditions (factor levels crossed) are
 repeated per block and shuffled with a seed derived from the design seed, the
@@ -49,8 +52,12 @@ import numpy as np
 from experiments import catch as catch_trials
 from experiments import conditions as conditions_file
 from experiments import counterbalance as cb
+from experiments.eyetracking import KEYS as EYETRACKING_KEYS
+from experiments.eyetracking import check_eyetracking
 from experiments.ranges import check_display, check_fields, check_numbers
 from experiments.ranges import check_keys as check_key_names
+from experiments.triggers import KEYS as TRIGGER_KEYS
+from experiments.triggers import check_triggers
 from synergy_core import SynergyError
 
 
@@ -63,7 +70,8 @@ TABLES = {
     "experiment": {"name", "title", "seed", "response", "authors", "dataset_name"},
     "participant": {"fields"},
     "display": {"refresh_hz", "refresh_tolerance", "width_cm", "distance_cm", "window",
-                "color", "photodiode", "photodiode_size_px", "stimulus_height_deg"},
+                "color", "photodiode", "photodiode_size_px", "stimulus_height_deg",
+                "monitor", "dot_luminance_cd_m2"},
     "stimuli": {"manifest", "batch", "dataset", "render", "factors", "styles", "design",
                 "live"},
     "factors": None,  # any manifest column
@@ -81,11 +89,14 @@ TABLES = {
     "staircase": {"factor", "method", "start", "steps", "n_up", "n_down", "n_trials",
                   "stairs", "interleave"},
     "observer": {"rating", "choice", "yesno", "rt", "catch", "stimulus_seed"},
+    "triggers": TRIGGER_KEYS,
+    "eyetracking": EYETRACKING_KEYS,
 }  # fmt: skip
 DEFAULTS = {
     "display": {"refresh_hz": 60.0, "refresh_tolerance": 0.05, "width_cm": 53.0,
                 "distance_cm": 60.0, "window": "1024x768", "color": [-1.0, -1.0, -1.0],
-                "photodiode": False, "photodiode_size_px": 40, "stimulus_height_deg": 12.0},
+                "photodiode": False, "photodiode_size_px": 40, "stimulus_height_deg": 12.0,
+                "monitor": ""},
     "timeline": {"fixation_s": 0.5, "blank_s": 0.2, "response_window_s": 5.0,
                  "respond_during_stimulus": False, "feedback_s": 0.0,
                  "rt_reference": "stimulus"},
@@ -170,6 +181,9 @@ class ExperimentDesign:
     catch: dict = field(default_factory=dict)
     authors: tuple = ()  # BIDS dataset_description Authors
     dataset_name: str = ""  # BIDS dataset_description Name (default: the title)
+    triggers: dict = field(default_factory=dict)  # [triggers] ({} when absent)
+    eyetracking: dict = field(default_factory=dict)  # [eyetracking] ({} when absent)
+    monitor: object = None  # experiments.monitor.MonitorSpec of [display] monitor, or None
 
     def conditions(self) -> list[dict]:
         """Every crossing of the factor levels, in the order of the file.
@@ -408,6 +422,32 @@ def _staircase(path: Path, raw: dict, kind: str, factors: dict) -> dict:
     return s
 
 
+def _lab(path: Path, raw: dict, display: dict) -> dict:
+    """``[triggers]``, ``[eyetracking]`` and the ``[display] monitor`` file (relative to
+    the design), checked by their modules (``experiments.triggers``, ``.eyetracking``,
+    ``.monitor``)."""
+    from experiments.monitor import MonitorError, load_monitor
+
+    monitor = None
+    if display["monitor"]:
+        try:
+            monitor = load_monitor(path.parent / display["monitor"])
+        except MonitorError as err:
+            fail(path, "display.monitor", str(err))
+    lum = display.get("dot_luminance_cd_m2")
+    if lum is not None:
+        if monitor is None:
+            fail(path, "display.dot_luminance_cd_m2", "needs [display] monitor (a calibrated "
+                 "monitor file) to turn cd/m^2 into a colour")  # fmt: skip
+        try:
+            monitor.check_luminance(lum)
+        except MonitorError as err:
+            fail(path, "display.dot_luminance_cd_m2", str(err))
+    eye = check_eyetracking(path, raw.get("eyetracking"))
+    return {"triggers": check_triggers(path, raw.get("triggers")), "eyetracking": eye,
+            "monitor": monitor}
+
+
 def load(path: str | Path, overrides: dict | None = None) -> ExperimentDesign:
     """Read and validate an experiment design TOML.
 
@@ -515,6 +555,7 @@ def load(path: str | Path, overrides: dict | None = None) -> ExperimentDesign:
         catch=catch_trials.check(path, raw, response_opts["keys"]),
         authors=tuple(authors),
         dataset_name=_typed(path, "experiment.dataset_name", exp.get("dataset_name", ""), str),
+        **_lab(path, raw, display),
     )  # fmt: skip
     if design.catch and kind == "staircase":
         fail(path, "catch", "a staircase design has no catch trials (its trials are the "

@@ -90,15 +90,26 @@ class Display:
         core.rush(True)
         level = logging.console.level
         logging.console.setLevel(logging.ERROR)  # "no saved calibration": the design has it
-        mon = monitors.Monitor("synergy-lab", width=d["width_cm"], distance=d["distance_cm"],
-                               autoLog=False)  # fmt: skip
+        spec = design.monitor  # [display] monitor: a calibrated monitor file, or None
+        mon = monitors.Monitor(spec.name if spec else "synergy-lab", width=d["width_cm"],
+                               distance=d["distance_cm"], autoLog=False)  # fmt: skip
+        if spec is not None:
+            spec.geometry(mon)  # the gamma is applied after the window opened (see below)
         kwargs = {"size": size} if not full else {}
+        # checkTiming: PsychoPy measures the refresh itself (win.monitorFramePeriod);
+        # the session's own check (experiments.timing) still decides and stops on a mismatch
         self.win = visual.Window(fullscr=full, units="pix", monitor=mon, color=d["color"],
-                                 allowGUI=False, checkTiming=False, waitBlanking=True,
+                                 allowGUI=False, checkTiming=True, waitBlanking=True,
                                  **kwargs)  # fmt: skip
         logging.flush()  # messages are filtered when flushed
         logging.console.setLevel(level)
-        mon.setSizePix(list(self.win.size))
+        if spec is None:
+            mon.setSizePix(list(self.win.size))
+        else:  # sizes in degrees from the screen's own pixels per cm; gamma in software
+            spec.check_window(self.win.size, full)
+            spec.apply(mon)
+        lum = d.get("dot_luminance_cd_m2")  # point-light dots: cd/m^2 through the gamma
+        self.dot_colour = None if lum is None else (spec.colour(lum, mon),) * 3
         self.kb = keyboard.Keyboard(backend="ptb")
         self.mouse = event.Mouse(win=self.win)
         self.text = visual.TextStim(self.win, text="", height=24, wrapWidth=self.win.size[0] * 0.8)
@@ -115,6 +126,10 @@ class Display:
             )
         self.t_zero = core.getTime()
         self.last_flip = self.t_zero
+        self.triggers = None  # experiments.triggers.MarkerSender ([triggers]), set by the session
+        self.eye = None  # experiments.eyetracking.EyeTracker ([eyetracking]), set by the session
+        self.trial_info = (0, "")  # (trial, block) of the trial being presented, for markers
+        self.fixation_result = (None, None)  # (tries, ok) of the last gaze-contingent fixation
         self.refresh = self._measure()
         self.D = self.refresh.interval_s
         self.win.monitorFramePeriod = self.D  # live stimuli choose their synthesis step from it
@@ -143,10 +158,25 @@ class Display:
             (self.diode if stimulus else self.diode_black).draw()
         if not self.refresh.vsync:
             wait_until(target, self.core.getTime)
+        marks = self.triggers is not None and self.triggers.queued
+        if marks:  # sent right after the buffer swap, time-stamped there (LSL clock)
+            self.win.callOnFlip(self.triggers.fire)
         self.win.flip()
         t = self.core.getTime()
         self.last_flip = t
+        if marks:
+            self.triggers.flipped(t - self.t_zero)
         return t
+
+    def mark(self, kind: str) -> None:
+        """Send the marker ``kind`` (onset, offset, block) at the next flip."""
+        if self.triggers is not None:
+            self.triggers.queue(kind, *self.trial_info)
+
+    def mark_response(self, key_time: float | None) -> None:
+        """Send the response marker, time-stamped at the key-down time ``key_time``."""
+        if self.triggers is not None and key_time is not None:
+            self.triggers.send_at("response", *self.trial_info, key_time, self.t_zero)
 
     def screen(self, text: str, wait_key: str | None, answer_after_s: float | None) -> None:
         """Show a text screen; wait for ``wait_key`` (typed by xdotool when injecting)."""
@@ -194,7 +224,14 @@ class Display:
             ms = None if iv is None else iv * 1e3
             frames.append((trial, len(frames), t - self.t_zero, ms, dropped, content, phase))
 
+        if self.dot_colour is not None and hasattr(stim, "dot_colour"):
+            stim.dot_colour = self.dot_colour
         stim.prepare(self.win)
+        self.trial_info = (trial, self.trial_info[1])
+        if self.eye is not None:  # gaze-contingent fixation ([eyetracking])
+            from experiments.eyetracking import fixation_check
+
+            self.fixation_result = fixation_check(self, self.eye, trial, log)
         self._timed(lambda: self.fixation.draw(), tl["fixation_s"], "fixation", log)
         respond_now = tl["respond_during_stimulus"]
         keys = list(opts["keys"]) + ([catch_key] if catch_key else [])
@@ -205,6 +242,7 @@ class Display:
         t0, k, flips = target, 0, []
         response, key_time, injected = None, None, False
         live_keys, seen = list(getattr(stim, "interactive_keys", ())), set()
+        self.mark("onset")
         while k * self.D < stim.duration_s:
             if live_keys:  # late poll: a key is shown at the next flip (latency < 1.5 D)
                 from experiments.live.selftest import poll_keys
@@ -224,9 +262,11 @@ class Display:
             if respond_now:
                 response, key_time = self._poll(keys, stim, len(flips))
                 if response is not None:
+                    self.mark_response(key_time)  # sent as soon as it is read
                     break
             target = self.predicted_flip()
             k = int(round((target - t0) / self.D))
+        self.mark("offset")
         offset = self._timed(lambda: None, tl["blank_s"], "blank", log)
         self.choice = stim if opts["method"] == "mouse" else None  # clicked after the blank
         stats = stimulus_stats([None if f[3] is None else f[3] / 1e3 for f in frames
@@ -236,6 +276,7 @@ class Display:
             response, key_time = answer.value, r_onset + answer.rt_s
         elif response is None:
             response, key_time, r_onset = self._respond(answer, target_side, injected, log)
+            self.mark_response(key_time)  # a direct answer (above) has no key press to mark
         else:
             r_onset = t0
         stim.close()

@@ -37,6 +37,10 @@ DOC: dict[str, dict[str, tuple[str, str, str]]] = {
         "photodiode": ("boolean", "", "A corner square, white on stimulus frames"),
         "photodiode_size_px": ("integer", "", "Side of the photodiode square"),
         "stimulus_height_deg": ("number", "", "Stimulus height, degrees of visual angle"),
+        "monitor": ("string", "", "A calibrated monitor TOML in the design's folder: size, "
+                    "distance, resolution, gamma or gamma table, luminance range (docs/lab.md)"),
+        "dot_luminance_cd_m2": ("number", "", "Point-light dot luminance (needs [display] "
+                                "monitor; converted through its gamma)"),
     },
     "stimuli": {
         "manifest": ("string", "", "A `synergy stimuli batch` manifest.csv (one source of three)"),
@@ -128,6 +132,30 @@ DOC: dict[str, dict[str, tuple[str, str, str]]] = {
         "rt": ("table", "", "Simulated reaction times: shift_s, mu, sigma (log-normal)"),
         "catch": ("table", "", "Simulated catch answers: p_correct"),
         "stimulus_seed": ("integer", "experiment.seed", "Seed of the stimulus effects"),
+    },
+    "triggers": {
+        "backend": ("string", "none", "lsl | parallel | serial | none (events file only)"),
+        "address": ("string", "/dev/parport0", "parallel: device node or port address"),
+        "port": ("string", "", "serial: the port, e.g. /dev/ttyUSB0 (required for serial)"),
+        "baudrate": ("integer", "115200", "serial: baud rate"),
+        "codes": ("table", "block 4, onset 1, offset 2, response 3",
+                  "Marker code (1..255) per event: block, onset, offset, response"),
+        "pulse_ms": ("number", "10", "parallel/serial: how long the code is held"),
+        "stream_name": ("string", "synergy-markers", "lsl: the outlet's name (type Markers)"),
+        "wait_for_consumer_s": ("number", "0", "lsl: wait this long for a recorder's inlet"),
+    },
+    "eyetracking": {
+        "device": ("string", "required", "mousegaze (simulated, ioHub) | eyelink | tobii | "
+                   "gazepoint"),
+        "calibrate": ("string", "block", "block (before each block) | never"),
+        "calibration": ("string", "THREE_POINTS", "THREE_POINTS | FIVE_POINTS | NINE_POINTS | "
+                        "THIRTEEN_POINTS"),
+        "sampling_rate": ("integer", "50", "Tracker sampling rate, Hz"),
+        "fixation_radius_deg": ("number", "2.0", "Gaze within this radius of the cross ..."),
+        "fixation_ms": ("number", "300", "... for this long starts the trial"),
+        "fixation_timeout_s": ("number", "2.0", "Else the fixation is shown again after this"),
+        "max_tries": ("integer", "3", "Fixation tries before the trial runs (fixation_ok 0)"),
+        "settings": ("table", "{}", "More ioHub device settings (model_name, ...)"),
     },
 }  # fmt: skip
 
