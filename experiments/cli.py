@@ -95,7 +95,10 @@ def _check(args) -> int:
     stimset = resolve(design, generate=False)
     check_factors(design, stimset)
     check_conditions(design, stimset)
-    design.trials("check", "1")  # an order constraint that cannot be met
+    # an order constraint that cannot be met, in every counterbalancing cell
+    first = design.assignment("1")
+    for number in range(1, 1 + (first.n_cells if first is not None else 1)):
+        design.trials(f"{number:02d}", "1")
     if stimset is not None:
         verify(stimset, stimset.rows)  # the first problem: one line, exit 2
     n = design.practice_trials + design.n_main_trials()
