@@ -240,3 +240,47 @@ def interaction(rows: pd.DataFrame, x: str, trace: str, folder: Path) -> list[Pa
            title=f"rating by {x} x {trace} (95 % t CI)")
     ax.legend(fontsize=7)
     return save(fig, folder, f"interaction_{x}_{trace}")
+
+
+def nafc(table: pd.DataFrame, positions: pd.DataFrame, folder: Path) -> list[Path]:
+    """m-AFC proportion correct per split level (participants grey, pooled counts
+    square, participant mean with its 95 % t interval circle, chance dashed) and the
+    pooled choice frequency per position against the unbiased expectation."""
+    plt = _plt()
+    splits = list(dict.fromkeys(table["split"]))
+    fig, axes = plt.subplots(1, len(splits) + 1, figsize=(3.4 * (len(splits) + 1) + 0.6, 3.4),
+                             squeeze=False)  # fmt: skip
+    chance = float(table["chance"].iloc[0])
+    for ax, split in zip(axes[0], splits, strict=False):
+        sel = table[table["split"] == split]
+        levels = list(dict.fromkeys(sel["condition"]))
+        for i, lv in enumerate(levels):
+            g = sel[sel["condition"] == lv]
+            per = g[~g["participant"].isin(["pooled", "mean"])]["pc"].to_numpy()
+            ax.plot(i + np.linspace(-0.12, 0.12, len(per)), per, ".", color="0.65", ms=5)
+            for who, marker, dx, label in (("pooled", "s", 0.22, "pooled counts, Wilson CI"),
+                                           ("mean", "o", -0.22, "participant mean, 95 % CI")):
+                r = g[g["participant"] == who]
+                if r.empty:
+                    continue
+                r = r.iloc[0]
+                lo, hi = r["pc_ci_low"], r["pc_ci_high"]
+                err = None if not np.isfinite(lo) else [[r["pc"] - lo], [hi - r["pc"]]]
+                ax.errorbar([i + dx], [r["pc"]], yerr=err, fmt=marker, capsize=3,
+                            color="C3" if who == "pooled" else "C0",
+                            label=label if i == 0 else None)
+        ax.axhline(chance, color="0.4", lw=0.8, ls="--", label=f"chance 1/{round(1 / chance)}")
+        ax.set(xticks=range(len(levels)), xticklabels=levels, ylabel="proportion correct",
+               ylim=(0, 1), title="all trials" if split == "all" else f"by {split}")
+        ax.legend(fontsize=6, loc="lower right")
+    ax = axes[0][-1]
+    who = "pooled" if (positions["participant"] == "pooled").any() else \
+        str(positions["participant"].iloc[0])
+    pos = positions[positions["participant"] == who]
+    x = pos["position"].to_numpy()
+    ax.bar(x - 0.2, pos["chosen_prop"], width=0.4, color="C0", label="chosen")
+    ax.bar(x + 0.2, pos["expected_prop"], width=0.4, color="0.7", label="expected if unbiased")
+    ax.set(xticks=x, xlabel="position (from the left)", ylabel="proportion of choices",
+           title=f"position choices ({'pooled counts' if who == 'pooled' else who})")
+    ax.legend(fontsize=6, loc="lower right")
+    return save(fig, folder, "nafc")

@@ -4,7 +4,8 @@
 contract: ``report.html``, ``results.json``, ``models.csv`` and ``figures/`` always;
 beside them ``trials.csv`` (every trial with ``excluded`` and ``exclusion_reason``),
 ``exclusions.csv`` and the tables of the analyses that ran (``ratings_summary.csv``,
-``contrasts.csv``, ``detection.csv``, ``psychometric.csv``, ``staircase_*.csv``,
+``contrasts.csv``, ``detection.csv``, ``nafc.csv``, ``nafc_positions.csv``,
+``psychometric.csv``, ``staircase_*.csv``,
 ``bradley_terry.csv``, ``emotion_hits.csv``, ``confusion_*.csv``).
 
 Each analysis (:mod:`analysis.sections`) returns an
@@ -23,7 +24,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from analysis import choices, exclusions, sections
+from analysis import choices, exclusions, nafc_section, sections
 from analysis.errors import AnalysisError
 from analysis.io import SessionInfo, load_sessions
 from analysis.ratings import MODEL_COLUMNS
@@ -133,6 +134,7 @@ def _wanted(kept: pd.DataFrame, info: SessionInfo,
         ("bradley_terry", "Bradley-Terry scale values", sections.bradley_terry,
          forced and paired_ok and not emotion),
         ("emotion", "Emotion recognition", sections.emotion, emotion),
+        ("nafc", "n-alternative forced choice", nafc_section.nafc, "nafc" in kinds),
     ]
     return [(n, t, b) for n, t, b, ok in wanted if ok]
 
@@ -154,7 +156,7 @@ def run_analyses(ctx: sections.Context, strict: bool = False) -> list[AnalysisRe
             out.append(not_run(name, title, f"failed ({type(err).__name__}: {text})"))
     if not out:
         out.append(not_run("study", "Study", "no analysable task (rating, yes/no, 2AFC, "
-                           "staircase or emotion trials) in these sessions"))
+                           "nafc, staircase or emotion trials) in these sessions"))
     return out
 
 
