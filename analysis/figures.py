@@ -281,6 +281,7 @@ def nafc(table: pd.DataFrame, positions: pd.DataFrame, folder: Path) -> list[Pat
     ax.bar(x - 0.2, pos["chosen_prop"], width=0.4, color="C0", label="chosen")
     ax.bar(x + 0.2, pos["expected_prop"], width=0.4, color="0.7", label="expected if unbiased")
     ax.set(xticks=x, xlabel="position (from the left)", ylabel="proportion of choices",
-           title=f"position choices ({'pooled counts' if who == 'pooled' else who})")
-    ax.legend(fontsize=6, loc="lower right")
+           title=f"position choices ({'pooled counts' if who == 'pooled' else who})",
+           ylim=(0, 1.35 * float(max(pos["chosen_prop"].max(), pos["expected_prop"].max()))))
+    ax.legend(fontsize=6, loc="upper right")
     return save(fig, folder, "nafc")
