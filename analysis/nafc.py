@@ -8,7 +8,8 @@ Each trial shows m alternatives side by side (positions ``1`` .. ``m`` from the 
   participant's trials summed; its binomial test ignores that trials cluster within
   participants) and the **participant mean** (``participant = mean``: mean of the
   per-participant proportions, t interval, one-sample t-test against 1/m over
-  participants).
+  participants). Also across participants, trials modelled: :func:`chance_model`, a
+  binomial GLM with its offset at chance and cluster-robust (participant) errors.
 * **m-AFC d'** of the equal-variance Gaussian model (Green & Swets 1966; the tables of
   Hacker & Ratcliff 1979): the observer picks the largest of m draws, the target's from
   N(d', 1), each foil's from N(0, 1), so ``pc(d', m) = ∫ φ(t) Φ(t + d')^(m-1) dt``
@@ -234,3 +235,48 @@ def position_bias(rows: pd.DataFrame, m: int) -> pd.DataFrame:
     if len(groups) > 1:
         out += _position_rows(rows, m, POOLED)
     return pd.DataFrame(out, columns=POSITION_COLUMNS)
+
+
+def chance_model(rows: pd.DataFrame, m: int) -> dict:
+    """Proportion correct against chance across participants, trials modelled.
+
+    A binomial GLM ``logit P(correct) = logit(1/m) + b`` (intercept-only, offset at
+    chance) with cluster-robust errors by participant (statsmodels, small-sample
+    corrected): ``b`` is the log odds of a correct choice relative to chance, tested
+    with a Wald z; the population-averaged ``pc = expit(logit(1/m) + b)`` with its
+    95 % interval. Unlike the t-test it weights participants by their trials.
+
+    Returns
+    -------
+    dict
+        ``log_odds, se, ci_low, ci_high, z, p, pc, pc_ci_low, pc_ci_high,
+        participants, trials``.
+    """
+    import warnings
+
+    import statsmodels.api as sm
+
+    groups = pd.factorize(rows["participant"].astype(str))[0]
+    if len(np.unique(groups)) < 2:
+        raise AnalysisError("the chance model needs >= 2 participants (cluster-robust "
+                            "errors by participant)")
+    y = rows["correct"].to_numpy(dtype=float)
+    if y.min() == y.max():
+        raise AnalysisError(f"every trial is {'correct' if y[0] else 'wrong'}: the chance "
+                            "model's log odds are infinite")
+    base = float(np.log((1.0 / m) / (1.0 - 1.0 / m)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = sm.GLM(y, np.ones((len(y), 1)), family=sm.families.Binomial(),
+                     offset=np.full(len(y), base)).fit(cov_type="cluster",
+                                                       cov_kwds={"groups": groups})
+    b, se = float(res.params[0]), float(res.bse[0])
+    lo, hi = b - 1.959963984540054 * se, b + 1.959963984540054 * se
+
+    def expit(v: float) -> float:
+        return float(1.0 / (1.0 + np.exp(-(base + v))))
+
+    return {"log_odds": b, "se": se, "ci_low": lo, "ci_high": hi, "z": b / se,
+            "p": float(2 * stats.norm.sf(abs(b / se))), "pc": expit(b),
+            "pc_ci_low": expit(lo), "pc_ci_high": expit(hi),
+            "participants": int(len(np.unique(groups))), "trials": int(len(y))}

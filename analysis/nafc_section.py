@@ -13,6 +13,7 @@ import pandas as pd
 
 from analysis import apa, choices, figures
 from analysis import nafc as core
+from analysis.errors import AnalysisError
 from analysis.ratings import MODEL_COLUMNS
 from analysis.results import AnalysisResult
 
@@ -89,6 +90,17 @@ def _comparison(table: pd.DataFrame, split: str) -> tuple[str, dict | None]:
             f"η²G = {apa.num(cmp['ng2'])}."), cmp
 
 
+def _glm_sentence(glm: dict) -> str:
+    """The chance model (:func:`analysis.nafc.chance_model`) in APA style."""
+    odds = apa.num(float(np.exp(glm["log_odds"])))
+    return (f"Across participants with every trial modelled (binomial GLM, offset at chance, "
+            f"cluster-robust errors by participant), the odds of a correct choice were {odds} "
+            f"times those of chance, log odds "
+            f"{apa.estimate('b', glm['log_odds'], glm['ci_low'], glm['ci_high'])}, "
+            f"{apa.stat('z', None, glm['z'])}, {apa.p_value(glm['p'])}; population-averaged "
+            f"pc = {apa.prop(glm['pc'])}, {apa.ci(glm['pc_ci_low'], glm['pc_ci_high'], 3, True)}.")
+
+
 def nafc(ctx) -> AnalysisResult:
     """Proportion correct against 1/m, m-AFC d', splits, position bias, the figure."""
     rows = core.nafc_trials(ctx.kept)
@@ -106,6 +118,7 @@ def nafc(ctx) -> AnalysisResult:
             f"^{m - 1} dt, of the log-linear corrected proportion (k + 0.5)/(n + 1)). "
             f"All trials: {_sent(table, 'all', 'all')}. {n_above} of {len(per)} "
             f"participant(s) chose the target above chance (binomial p < .05). {verdict}")
+    models: list[dict] = []
     numbers: dict = {"alternatives": m, "chance": 1.0 / m, "above_chance": above,
                      "participants_above_chance": n_above, "splits": {}}
     for split in [s for s in dict.fromkeys(table["split"]) if s != "all"]:
@@ -116,7 +129,16 @@ def nafc(ctx) -> AnalysisResult:
         text += sentence
         numbers["splits"][split] = {"comparison": cmp}
     text += " " + _bias_sentence(positions, m) if len(positions) else ""
-    models = []
+    try:
+        glm = core.chance_model(rows, m)
+        text += " " + _glm_sentence(glm)
+        models.append({"model": "nafc-logit-cluster", "term": "log odds vs chance",
+                       "estimate": glm["log_odds"], "se": glm["se"], "ci_low": glm["ci_low"],
+                       "ci_high": glm["ci_high"], "p": glm["p"]})
+    except (AnalysisError, ValueError, np.linalg.LinAlgError) as err:
+        glm = None
+        notes.append(f"nafc chance model not fitted: {err}")
+    numbers["chance_model"] = glm
     for r in table[table["participant"].isin(_SUMMARY)].itertuples():
         model = "nafc-pooled" if r.participant == choices.POOLED else "nafc-mean"
         models.append({"model": model, "term": f"nafc pc {r.split}={r.condition}",

@@ -200,7 +200,7 @@ def test_simulated_nafc_sessions_analyse_against_chance(crossed, tmp_path):
     assert sorted(a["tables"]) == ["nafc.csv", "nafc_positions.csv"]
     assert a["numbers"]["alternatives"] == 3 and a["numbers"]["above_chance"] is True
     for name in ("pooled counts pc =", "participant mean pc =", "chance 1/3", "By source",
-                 "By display", "Position bias", "t(5) ="):
+                 "By display", "Position bias", "t(5) =", "cluster-robust errors"):
         assert name in a["paragraph"], name
     assert (out / "figures" / "nafc.png").stat().st_size > 2000
     html = (out / "report.html").read_text()
@@ -238,7 +238,8 @@ def test_simulated_nafc_sessions_analyse_against_chance(crossed, tmp_path):
     chosen = kept["response"].astype(int).value_counts()
     assert pooled.set_index("position")["chosen"].to_dict() == chosen.to_dict()
     models = pd.read_csv(out / "models.csv")
-    assert {"nafc-pooled", "nafc-mean"} <= set(models["model"])
+    assert {"nafc-pooled", "nafc-mean", "nafc-logit-cluster"} <= set(models["model"])
+    assert a["numbers"]["chance_model"]["pc"] == pytest.approx(k / n, abs=1e-8)
 
 
 def test_factor_option_splits_nafc_by_that_factor_only(crossed, tmp_path):
@@ -282,3 +283,24 @@ def test_conditions_file_and_catch_trials_show_the_catch_exclusion(stim, tmp_pat
     html = (out / "report.html").read_text()
     assert "catch trial" in html and "correct on catch trials" in html
     assert set(table["split"]) == {"all", "source", "display"}
+
+
+def test_chance_model_is_the_pooled_log_odds_with_a_participant_sandwich(crossed):
+    """Intercept-only logit with its offset at chance: b = logit(k/n) - logit(1/m); its
+    cluster-robust variance computed by hand, G/(G-1) sum_g s_g^2 / (n p (1-p))^2."""
+    from analysis.io import load_sessions
+
+    rows = nafc.nafc_trials(load_sessions(crossed))
+    glm = nafc.chance_model(rows, 3)
+    y = rows["correct"].to_numpy(float)
+    p = y.mean()
+    logit = lambda v: np.log(v / (1 - v))  # noqa: E731
+    assert glm["log_odds"] == pytest.approx(logit(p) - logit(1 / 3), abs=1e-8)
+    assert glm["pc"] == pytest.approx(p, abs=1e-8)
+    scores = (rows["correct"] - p).groupby(rows["participant"], observed=True).sum()
+    g = len(scores)
+    var = g / (g - 1) * float((scores**2).sum()) / (len(y) * p * (1 - p)) ** 2
+    assert glm["se"] == pytest.approx(np.sqrt(var), rel=1e-6)
+    assert glm["p"] == pytest.approx(2 * stats.norm.sf(glm["log_odds"] / np.sqrt(var)), rel=1e-5)
+    with pytest.raises(AnalysisError, match="2 participants"):
+        nafc.chance_model(rows[rows["participant"] == rows["participant"].iloc[0]], 3)
