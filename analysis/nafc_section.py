@@ -51,7 +51,8 @@ def _verdict(table: pd.DataFrame, question: str, target: tuple[str, str] | None,
     r = sel.loc[who]
     chance = 1.0 / m
     above = bool(r["pc_ci_low"] > chance)
-    name = {choices.MEAN: "participant mean", choices.POOLED: "pooled counts"}.get(who, who)
+    name = {choices.MEAN: "participant mean", choices.POOLED: "pooled counts"}.get(
+        who, f"participant {who}")
     where = (f"the 95% CI of the pc of the {name} "
              f"{'lies above' if above else 'does not lie above'} chance 1/{m}")
     tgt = f"{target[0]} = {target[1]}" if target else "the target"

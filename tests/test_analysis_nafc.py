@@ -304,3 +304,28 @@ def test_chance_model_is_the_pooled_log_odds_with_a_participant_sandwich(crossed
     assert glm["p"] == pytest.approx(2 * stats.norm.sf(glm["log_odds"] / np.sqrt(var)), rel=1e-5)
     with pytest.raises(AnalysisError, match="2 participants"):
         nafc.chance_model(rows[rows["participant"] == rows["participant"].iloc[0]], 3)
+
+
+def test_one_participant_without_alternatives_in_the_sidecar(crossed, tmp_path):
+    """m read from ``stimuli_by_position`` when the sidecar lacks it; one participant
+    gets per-participant numbers and a one-line warning for the chance model."""
+    import shutil
+
+    one = tmp_path / "one"
+    one.mkdir()
+    for f in sorted(crossed.rglob("sub-*_beh.*"))[:2]:
+        shutil.copy(f, one / f.name)
+    side = next(one.glob("*_beh.json"))
+    doc = json.loads(side.read_text())
+    del doc["Design"]["response_options"]
+    side.write_text(json.dumps(doc))
+    out = tmp_path / "out"
+    rc, _, err = synergy("analyze", one, "--out", out)
+    assert rc == 0, err
+    a = json.loads((out / "results.json").read_text())["analyses"]["nafc"]
+    assert a["ran"] and a["numbers"]["alternatives"] == 3
+    assert "(one participant, " in a["paragraph"] and "the pc of the participant sim" in \
+        a["paragraph"]
+    assert any(w.startswith("nafc chance model not fitted") for w in a["warnings"])
+    table = pd.read_csv(out / "nafc.csv")
+    assert not {"pooled", "mean"} & set(table["participant"])
