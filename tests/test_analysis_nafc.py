@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +22,7 @@ from analysis.errors import AnalysisError
 from analysis.simulation import simulate_sessions
 from synergy_core.cli import main
 from tests.experiments_support import video_set
+from tests.test_analysis_designs import check_contract
 
 DESIGN = """
 [experiment]
@@ -194,7 +196,7 @@ def test_simulated_nafc_sessions_analyse_against_chance(crossed, tmp_path):
     rc, stdout, err = synergy("analyze", crossed, "--out", out)
     assert rc == 0, err
     assert "Traceback" not in stdout + err and "nafc (3 alternatives)" in stdout
-    res = json.loads((out / "results.json").read_text())
+    res = check_contract(out)
     a = res["analyses"]["nafc"]
     assert a["ran"] and a["figures"] == ["figures/nafc.png", "figures/nafc.svg"]
     assert sorted(a["tables"]) == ["nafc.csv", "nafc_positions.csv"]
@@ -280,8 +282,15 @@ def test_conditions_file_and_catch_trials_show_the_catch_exclusion(stim, tmp_pat
     kept = trials[~trials["excluded"]]
     assert int(every[every["participant"] == "pooled"]["n_trials"].iloc[0]) == len(kept)
     assert (kept["trial_type"] != "catch").all()
-    html = (out / "report.html").read_text()
-    assert "catch trial" in html and "correct on catch trials" in html
+    check_contract(out)
+    url = (out / "report.html").resolve().as_uri()
+    dom = subprocess.run(["/usr/bin/chromium", "--headless", "--no-sandbox", "--disable-gpu",
+                          f"--user-data-dir={tmp_path / 'profile'}", "--dump-dom", url],
+                         check=True, capture_output=True, text=True, timeout=120).stdout
+    for text in ("4-alternative forced choice", "pooled counts pc =", "participant mean pc =",
+                 "chance 1/4", "catch trial", "correct on catch trials", "Exclusions"):
+        assert text in dom, text
+    assert 'data-file="figures/nafc.png"' in dom
     assert set(table["split"]) == {"all", "source", "display"}
 
 
