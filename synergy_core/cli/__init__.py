@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import signal
 import sys
 import threading
+import traceback
 from collections.abc import Iterator
 from importlib.metadata import entry_points
 
@@ -56,30 +58,79 @@ def _unavailable(sub: argparse._SubParsersAction, name: str, err: ImportError) -
     p.set_defaults(func=explain)
 
 
+REPORT = ("this is a bug in synergy-lab: please report it to its maintainers with this line "
+          "and the command; run again with --debug (or SYNERGY_DEBUG=1) for the traceback")
+
+
+def debug_wanted(argv: list[str]) -> tuple[bool, list[str]]:
+    """Whether ``--debug`` (anywhere before a ``--``) or ``SYNERGY_DEBUG=1`` asks for
+    tracebacks; returns it and ``argv`` without the flag."""
+    cut = argv.index("--") if "--" in argv else len(argv)
+    flagged = "--debug" in argv[:cut]
+    rest = [a for a in argv[:cut] if a != "--debug"] + argv[cut:]
+    env = os.environ.get("SYNERGY_DEBUG", "").strip().lower() not in ("", "0", "no", "false")
+    return flagged or env, rest
+
+
+def one_line(text: str) -> str:
+    """``text`` with its line breaks and runs of blanks as single spaces."""
+    return " ".join(str(text).split())
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``synergy`` console command."""
+    """Entry point of the ``synergy`` console command.
+
+    Exit codes: 0 done, 2 bad input (a :class:`SynergyError`), 1 refused by the operating
+    system (the message names the path) or an unexpected error (one line with its type
+    and where to report it; the traceback only with ``--debug``), 130 stopped by Ctrl-C or
+    SIGTERM. Argparse's own usage errors exit 2.
+    """
+    debug, argv = debug_wanted(sys.argv[1:] if argv is None else list(argv))
+    try:
+        with sigterm_as_interrupt():
+            return _run(argv)
+    except SynergyError as err:
+        _traceback(debug)
+        print(f"synergy: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt as stop:  # Ctrl-C, or SIGTERM
+        _traceback(debug)
+        print(f"synergy: interrupted ({str(stop) or 'Ctrl-C'}); finished outputs are kept",
+              file=sys.stderr)  # fmt: skip
+        return 130
+    except OSError as err:  # the operating system refused: one line, the path and the cause
+        _traceback(debug)
+        path = err.filename2 or err.filename  # a rename names its target second
+        where = f"{path}: " if path else ""
+        print(f"synergy: error: {where}{one_line(err.strerror or err)}", file=sys.stderr)
+        return 1
+    except Exception as err:  # last resort: never a traceback unless asked for
+        _traceback(debug)
+        detail = one_line(err) or "(no message)"
+        print(f"synergy: internal error: {type(err).__name__}: {detail[:500]}; {REPORT}",
+              file=sys.stderr)  # fmt: skip
+        return 1
+
+
+def _run(argv: list[str]) -> int:
+    """Parse ``argv`` and run the command it names."""
     parser = build_parser()
+    parser.add_argument("--debug", action="store_true",
+                        help="show the traceback of an error (or set SYNERGY_DEBUG=1)")  # fmt: skip
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:
         parser.print_help()
         return 0
     from synergy_core.cli.data_map import reading_given, repairs_reported
 
-    try:
-        with sigterm_as_interrupt(), repairs_reported(args), reading_given(args):
-            return int(args.func(args) or 0)
-    except SynergyError as err:
-        print(f"synergy: error: {err}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt as stop:  # Ctrl-C, or SIGTERM
-        print(f"synergy: interrupted ({str(stop) or 'Ctrl-C'}); finished outputs are kept",
-              file=sys.stderr)  # fmt: skip
-        return 130
-    except OSError as err:  # the operating system refused: one line, the path and the cause
-        path = err.filename2 or err.filename  # a rename names its target second
-        where = f"{path}: " if path else ""
-        print(f"synergy: error: {where}{err.strerror or err}", file=sys.stderr)
-        return 1
+    with repairs_reported(args), reading_given(args):
+        return int(args.func(args) or 0)
+
+
+def _traceback(debug: bool) -> None:
+    """Print the traceback of the exception being handled when ``debug`` is on."""
+    if debug:
+        traceback.print_exc(file=sys.stderr)
 
 
 @contextlib.contextmanager
