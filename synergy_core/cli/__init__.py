@@ -122,8 +122,10 @@ def _run(argv: list[str]) -> int:
         parser.print_help()
         return 0
     from synergy_core.cli.data_map import reading_given, repairs_reported
+    from synergy_core.cli.json_stdout import json_only_stdout
 
-    with repairs_reported(args), reading_given(args):
+    with json_only_stdout(getattr(args, "json", False) is True), repairs_reported(args), \
+            reading_given(args):  # fmt: skip
         return int(args.func(args) or 0)
 
 
