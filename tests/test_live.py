@@ -161,20 +161,39 @@ def test_sixty_and_hundred_twenty_hz_trace_the_same_path(win, live_model):
     assert diff < 1e-3  # metres
 
 
+@pytest.mark.timing
 def test_stall_skips_content_ahead(win, live_model):
+    """A flip 0.1 s late (6 refreshes): the next flip shows the content of its own time,
+    never slowed. Under load other flips come late too, so the test does not count on
+    one frame's index or the load's jitter: it checks that no flip shows content behind
+    the time of the flip before it (the product's rule), whatever the machine did."""
     from experiments.timing import missed_refreshes
 
     model, _ = live_model
     D = 1 / 60
-    stalled = LiveWalkerStimulus(model, duration_s=0.6, record=True)
+    stalled = LiveWalkerStimulus(model, duration_s=1.5, record=True)
     flips = show(win, stalled, D, vsync=False, stall=(10, 0.1))
-    clean = LiveWalkerStimulus(model, duration_s=0.6, record=True)
+    clean = LiveWalkerStimulus(model, duration_s=1.5, record=True)
     show(win, clean, D, vsync=False)
     stalled.close(), clean.close()
-    missed = missed_refreshes(flips[10][0] - flips[9][0], D)  # the stalled flip came late
-    jump = round((flips[11][1] - flips[10][1]) / D)  # the next one skips the content ahead
-    assert missed >= 5 and jump >= 6 and abs(jump - 1 - missed) <= 1
+    assert len(flips) > 11, len(flips)
+    flip_s = np.array([t for t, _ in flips])
+    content_s = np.array([c for _, c in flips])
+    ks = np.round(content_s / D)
+    assert np.allclose(content_s, ks * D, atol=1e-12) and np.all(np.diff(ks) >= 1)
+    missed = missed_refreshes(flip_s[10] - flip_s[9], D)  # the stalled flip came late
+    assert missed >= 5
+    # the grid origin: no flip is shown before its content time (the loop waits for it),
+    # so the earliest flip relative to its content is at most 0.5 ms before the origin
+    origin = float(np.min(flip_s - content_s))
+    behind = (flip_s[:-1] - origin) - content_s[1:]  # s the content lags the last flip
+    # exact: <= 0.5 ms (the flip's lead); a product that did not skip would lag the
+    # stall's 0.1 s after it; a loaded machine makes flips late, never content behind
+    assert behind.max() < D / 2, (behind.max(), int(np.argmax(behind)))
+    jump = int(ks[11] - ks[10])  # the flip after the stall skips the content ahead
+    assert jump >= missed, (jump, missed)
     a, b = _by_time(stalled.trace, D), _by_time(clean.trace, D)
+    assert len(set(a) & set(b)) >= 5
     for k in set(a) & set(b):  # the content of each time is the same, never slowed
         np.testing.assert_allclose(a[k], b[k], atol=1e-12)
 
