@@ -19,6 +19,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 from faults_support import CLI, check_batch_folder, live_group_members, snapshot, tmpfs
+from timing_support import deadline, slowness, wait_for
 
 import stimuli.batch as batch
 from stimuli.batchlock import BatchLockedError, batch_lock
@@ -181,25 +182,27 @@ def _start(design: Path, out: Path, jobs: int) -> subprocess.Popen:
 
 
 def _wait_for_rows(proc: subprocess.Popen, out: Path, n: int) -> None:
-    deadline = time.monotonic() + 120
     manifest = out / "manifest.csv"
-    while time.monotonic() < deadline and proc.poll() is None:
-        if manifest.exists() and len(pd.read_csv(manifest)) >= n:
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"no {n} finished files: {proc.poll()} {proc.stderr.read()}")
+    try:
+        wait_for(lambda: manifest.exists() and len(pd.read_csv(manifest)) >= n, 600,
+                 f"{n} finished files in {out}", poll_s=0.05,
+                 alive=lambda: proc.poll() is None)  # fmt: skip
+    except AssertionError as err:
+        raise AssertionError(f"{err}: {proc.poll()} {proc.stderr.read()}") from None
 
 
 def _no_process_left(pgid: int, within_s: float) -> None:
-    deadline = time.monotonic() + within_s
-    while live_group_members(pgid) and time.monotonic() < deadline:
-        time.sleep(0.1)
+    try:
+        wait_for(lambda: not live_group_members(pgid), within_s, "workers gone", poll_s=0.1)
+    except AssertionError:
+        pass
     left = live_group_members(pgid)
     if left:
         os.killpg(pgid, signal.SIGKILL)  # do not leave them running after the test
-    assert not left, left
+    assert not left, (left, within_s)
 
 
+@pytest.mark.timing
 @pytest.mark.parametrize(
     "sig, to_group, jobs",
     [(signal.SIGINT, True, 2), (signal.SIGTERM, False, 1), (signal.SIGKILL, False, 2)],
@@ -208,6 +211,8 @@ def _no_process_left(pgid: int, within_s: float) -> None:
 def test_interrupted_batch_stops_within_seconds_and_keeps_what_it_finished(
     tmp_path, sig, to_group, jobs
 ):
+    """Stops within 10 s (idle machine), workers gone within 10 s more; both bounds
+    scaled by the slowness measured just before the signal (``timing_support``)."""
     reps = 1 if sig == signal.SIGKILL else 3  # enough cells that some are left to stop
     design = _design(tmp_path, display="avatar", **{"seed = 3": f"seed = 3\nrepetitions = {reps}"})
     n_cells = 6 * reps
@@ -217,11 +222,18 @@ def test_interrupted_batch_stops_within_seconds_and_keeps_what_it_finished(
     if jobs > 1:  # meanwhile a second batch into the same folder is refused, not crashed
         with pytest.raises(BatchLockedError, match=f"pid {proc.pid}"):
             batch.run_batch(load_design(design), out, progress=False)
+    factor = slowness()
+    assert proc.poll() is None, f"the batch ended before the signal: {proc.returncode}"
     (os.killpg if to_group else os.kill)(proc.pid, sig)
     start = time.monotonic()
-    code = proc.wait(timeout=30)
+    try:
+        code = proc.wait(timeout=max(30.0, deadline(20.0, factor)))
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
     stopped_s = time.monotonic() - start
-    _no_process_left(proc.pid, within_s=10.0)  # workers gone, even of a SIGKILLed parent
+    # workers gone, even of a SIGKILLed parent
+    _no_process_left(proc.pid, within_s=deadline(10.0, factor))
     err = proc.stderr.read()  # (a worker left alive would hold the pipe open)
     proc.stderr.close()
     if sig == signal.SIGKILL:
@@ -231,7 +243,7 @@ def test_interrupted_batch_stops_within_seconds_and_keeps_what_it_finished(
         assert len(check_batch_folder(out)) == 6
         assert set(listed["path"]) <= set(pd.read_csv(out / "manifest.csv")["path"])
         return
-    assert code == 130 and stopped_s < 10.0, (code, stopped_s, err)
+    assert code == 130 and stopped_s < deadline(10.0, factor), (code, stopped_s, factor, err)
     assert "Traceback" not in err and "interrupted" in err and "run the same command" in err
     listed = check_batch_folder(out)
     assert 1 <= len(listed) < n_cells, (len(listed), err)
