@@ -153,14 +153,25 @@ def test_crossing_groups_keep_their_distance_change_style_and_arrive():
     assert record.weights[-1][6:, run].min() == 1.0
 
 
+# The gap at 15 s depends on the seed and on the CPU's vector math (the gait phase at that
+# instant; numpy's AVX2 and SSE3 paths round sums differently and the walk amplifies it).
+# Measured over seeds 0-15 at both dispatch levels (docs/numerics.md): m = +6: -0.108 to
+# 0.128 m (median |gap| 0.04 m; the file's seed 2: 0.128 m with AVX2, 0.050 m with SSE3),
+# m = -6: 10.07 to 10.46 m. The science: from 2.5 m the gap shrinks to within the
+# scenario's tolerance (FOLLOW_TOLERANCE_M, 0.25 m, twice the largest measured) for m > 0,
+# and grows past 3 m for m < 0. Seeds 2 and 11 are the worst (AVX2 0.128 and 0.126 m,
+# SSE3 seed 11 -0.108 m).
+@pytest.mark.parametrize("seed", [2, 11])
 @pytest.mark.parametrize(("m", "converges"), [(6.0, True), (-6.0, False)])
-def test_father_son_following_converges_only_for_positive_gain(tmp_path, m, converges):
+def test_father_son_following_converges_only_for_positive_gain(tmp_path, m, converges, seed):
     text = sc.resolve("father-son").read_text().replace("m = 6.0", f"m = {m}")
+    text = text.replace("seed = 2", f"seed = {seed}")
     s = sc.load(write(tmp_path, text))
+    assert s.seed == seed
     crowd, _, result = sc.run(s, duration_s=15.0)
     gap = abs(result["following_gap_m"][0])
     assert result["following_converged"] is converges
-    assert (gap < 0.1) if converges else (gap > 3.0)
+    assert (gap < FOLLOW_TOLERANCE_M) if converges else (gap > 3.0)
     assert result["following_contracting"] == [m > 0]
 
 
