@@ -202,14 +202,19 @@ def test_couples_adjacency_links_partners_and_neighbouring_couples():
 def test_folk_dance_partners_fall_out_of_step_outside_and_resync_at_the_entrance():
     s = sc.load("folk-dance")
     crowd, _, result = sc.run(s, duration_s=70.0)
-    assert result["partner_entries"] >= 4
+    # How many couples are back at the entrance within 70 s is chaotic (the dancers bunch
+    # at shared waypoints): measured 2 to 7 over seeds 0-6 with numpy's AVX2 dispatch, and
+    # for the file's seed 6: 5 (AVX2), 3 (SSE3 baseline). The science is the resync of
+    # those who enter (every measured run: all resynced, median 0.32-0.62 s, phase at
+    # entry 0.82-1.62 rad); two entries are enough to see it (docs/numerics.md).
+    assert result["partner_entries"] >= 2
     assert result["partner_phase_at_entry_rad"] > 0.5  # drifted apart outside
     assert result["partner_resynced_fraction"] >= 0.9
     assert result["partner_resync_s_median"] < 3.0
     assert result["contraction_bound_holds"] and result["agrees"]["partners_resync"]
     # 0.5 m between roots, with the navigation's body radius covering the root's swing
     # within a step (0.31 m in the file; with 0.25 m: 0.46 m). Seed 2 of the file still
-    # misses (README crowd table).
+    # misses (README crowd table); the file's seed 6: 0.561 m (AVX2), 0.503 m (SSE3).
     assert s.navigation.body_radius_m == 0.31
     assert result["min_distance_m"] >= s.expect["min_distance_m"] == 0.5
     inside = crowd.zone.inside(crowd.positions)
