@@ -3,7 +3,7 @@
 ``NPY_DISABLE_CPU_FEATURES``, as on the oldest x86-64 CPU), within stated tolerances.
 
 Measured on an AMD EPYC with AVX2 and no AVX-512 (default vs baseline, both in child
-processes of one run; docs/numerics.md): the navigation repeller and headings 0 (exact),
+processes of one run; docs/reliability.md): the navigation repeller and headings 0 (exact),
 the quick model's learning from the real DeepMimic cycles 3.1e-9 (sources) and 1.2e-8 rad
 (reconstructed styles), the synthesis from one model file 0 (both kernels), the synthetic
 anechoic demixing 3.9e-10 (sources), 1.6e-7 samples (delays), 3.1e-8 (reconstruction),
