@@ -153,3 +153,15 @@ def test_permission_denied_names_the_path(tmp_path, tiny):
         assert list(locked.iterdir()) == []
     finally:
         locked.chmod(0o755)
+
+
+def test_an_os_error_naming_no_file_is_still_one_line(monkeypatch, tiny, capsys):
+    import errno
+
+    def full(args) -> int:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(simulate, "_simulate", full)
+    code, err = run_cli("simulate", str(tiny), capsys=capsys)
+    assert code == 1
+    assert err == "synergy: error: No space left on device (no file named; --debug shows where)"

@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from synergy_core.atomic import atomic_path
 from synergy_core.config import option
 
 #: Unpaced flips for the refresh measurement.
@@ -145,7 +146,8 @@ def crowd_scenario(n: int, folder: Path, model: str = "quick", k: float = 0.5) -
     coupling = f'\n[coupling]\ntopology = "all-to-all"\nk = {k}\n' if n > 1 else ""
     text = SCENARIO.format(n=n, columns=int(np.ceil(np.sqrt(n))), coupling=coupling,
                            model=model)  # fmt: skip
-    path.write_text(text)
+    with atomic_path(path) as tmp:  # a full disk names the file
+        tmp.write_text(text)
     return path
 
 

@@ -101,8 +101,12 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as err:  # the operating system refused: one line, the path and the cause
         _traceback(debug)
         path = err.filename2 or err.filename  # a rename names its target second
-        where = f"{path}: " if path else ""
-        print(f"synergy: error: {where}{one_line(err.strerror or err)}", file=sys.stderr)
+        what = one_line(err.strerror or err)
+        if path:
+            print(f"synergy: error: {path}: {what}", file=sys.stderr)
+        else:  # every writer names its file (atomic_path); this is a bug, but still one line
+            print(f"synergy: error: {what} (no file named; --debug shows where)",
+                  file=sys.stderr)  # fmt: skip
         return 1
     except Exception as err:  # last resort: never a traceback unless asked for
         _traceback(debug)
