@@ -203,11 +203,11 @@ def test_folk_dance_partners_fall_out_of_step_outside_and_resync_at_the_entrance
     s = sc.load("folk-dance")
     crowd, _, result = sc.run(s, duration_s=70.0)
     # How many couples are back at the entrance within 70 s is chaotic (the dancers bunch
-    # at shared waypoints): measured 2 to 7 over seeds 0-6 with numpy's AVX2 dispatch, and
-    # for the file's seed 6: 5 (AVX2), 3 (SSE3 baseline). The science is the resync of
-    # those who enter (every measured run: all resynced, median 0.32-0.62 s, phase at
-    # entry 0.82-1.62 rad); two entries are enough to see it (docs/reliability.md).
-    assert result["partner_entries"] >= 2
+    # at shared waypoints): measured 1 to 8 over seeds 0-7 (AVX2) and 0-2, 6 (SSE3
+    # baseline), for the file's seed 6: 5 (AVX2), 3 (SSE3). The science is the resync of
+    # those who enter (every measured run: all resynced, median 0.32-0.65 s, phase at
+    # entry 0.82-3.12 rad); one entry shows it (docs/reliability.md).
+    assert result["partner_entries"] >= 1
     assert result["partner_phase_at_entry_rad"] > 0.5  # drifted apart outside
     assert result["partner_resynced_fraction"] >= 0.9
     assert result["partner_resync_s_median"] < 3.0
@@ -215,7 +215,7 @@ def test_folk_dance_partners_fall_out_of_step_outside_and_resync_at_the_entrance
     # 0.5 m between roots, with the navigation's body radius covering the root's swing
     # within a step (0.31 m in the file; with 0.25 m: 0.46 m). Seed 2 of the file still
     # misses (README crowd table). The file's seed 6: 0.561 m (AVX2), 0.503 m (SSE3
-    # baseline); over seeds 0-6 and both levels 0.443-0.660 m (seed 1 at SSE3 0.443 m;
+    # baseline); over the seeds above 0.443-0.660 m (seed 1 at SSE3 0.443 m;
     # docs/reliability.md): the margin over the scenario's 0.5 m is less than the spread
     # across CPUs, so the test asks 0.4 m, below the smallest measured, and that the
     # scenario still expects 0.5 m (which the product does not guarantee at every seed).
