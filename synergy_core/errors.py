@@ -29,6 +29,11 @@ class OutputError(SynergyError, OSError):
     """An output could not be written, or was written wrong; the message names the path."""
 
 
+class SynergyWarning(UserWarning):
+    """Something a user should know that does not stop the command (the CLI shows it as one
+    ``synergy: warning: ...`` line)."""
+
+
 class MissingExtraError(SynergyError, ImportError):
     """An optional dependency (an extra) is not installed."""
 

@@ -165,3 +165,15 @@ def test_an_os_error_naming_no_file_is_still_one_line(monkeypatch, tiny, capsys)
     code, err = run_cli("simulate", str(tiny), capsys=capsys)
     assert code == 1
     assert err == "synergy: error: No space left on device (no file named; --debug shows where)"
+
+
+def test_a_folder_with_one_bad_take_reads_the_others_and_names_it_in_one_line(tmp_path, capsys):
+    from synergy_core.io.datasets import fetch
+
+    for member, path in fetch("bvh-rigs").items():
+        (tmp_path / Path(member).name).write_bytes(path.read_bytes())
+    (tmp_path / "bad.bvh").write_text("HIERARCHY\nROOT Hips\n")
+    code, err = run_cli("data", "info", str(tmp_path), capsys=capsys)
+    assert code == 0
+    assert err.splitlines() == [err] and err.startswith("synergy: warning: left out: ")
+    assert "bad.bvh" in err and "Traceback" not in err

@@ -16,10 +16,11 @@ import signal
 import sys
 import threading
 import traceback
+import warnings
 from collections.abc import Iterator
 from importlib.metadata import entry_points
 
-from synergy_core.errors import SynergyError
+from synergy_core.errors import SynergyError, SynergyWarning
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -129,8 +130,25 @@ def _run(argv: list[str]) -> int:
     from synergy_core.cli.json_stdout import json_only_stdout
 
     with json_only_stdout(getattr(args, "json", False) is True), repairs_reported(args), \
-            reading_given(args):  # fmt: skip
+            reading_given(args), warnings_as_lines():  # fmt: skip
         return int(args.func(args) or 0)
+
+
+@contextlib.contextmanager
+def warnings_as_lines() -> Iterator[None]:
+    """While a command runs, each :class:`~synergy_core.errors.SynergyWarning` (a file of a
+    folder left out, ...) is one ``synergy: warning: ...`` line on standard error."""
+    with warnings.catch_warnings():
+        shown = warnings.showwarning
+
+        def show(message, category, filename, lineno, file=None, line=None) -> None:
+            if issubclass(category, SynergyWarning):
+                print(f"synergy: warning: {one_line(message)}", file=sys.stderr, flush=True)
+            else:
+                shown(message, category, filename, lineno, file, line)
+
+        warnings.showwarning = show
+        yield
 
 
 def _traceback(debug: bool) -> None:

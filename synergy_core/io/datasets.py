@@ -25,7 +25,7 @@ from functools import cache
 from importlib import resources
 from pathlib import Path
 
-from synergy_core.errors import DataFormatError, DatasetError
+from synergy_core.errors import DataFormatError, DatasetError, SynergyWarning
 
 DEFAULT_DATASET = "deepmimic"
 
@@ -289,7 +289,7 @@ def load_source(source: str | Path) -> dict:
     )
 
 
-class SkippedFileWarning(UserWarning):
+class SkippedFileWarning(SynergyWarning):
     """A file of a folder could not be read and was left out; the message says why."""
 
 
