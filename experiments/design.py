@@ -77,7 +77,7 @@ TABLES = {
     "response": {"keys", "method", "labels", "question", "layout", "target", "isi_s",
                  "alternatives"},
     "staircase": {"factor", "method", "start", "steps", "n_up", "n_down", "n_trials",
-                  "stairs", "interleave"},
+                  "stairs", "interleave", "per_block"},
     "observer": {"rating", "choice", "yesno", "rt", "catch", "stimulus_seed"},
 }  # fmt: skip
 DEFAULTS = {
@@ -393,6 +393,7 @@ def _staircase(path: Path, raw: dict, kind: str, factors: dict) -> dict:
     s["n_trials"] = _typed(path, "staircase.n_trials", s.get("n_trials", 30), int)
     if s["n_trials"] < 1:
         fail(path, "staircase.n_trials", "must be at least 1")
+    s["per_block"] = _typed(path, "staircase.per_block", s.get("per_block", False), bool)
     from experiments.multistair import check_stairs
 
     check_stairs(path, s)

@@ -115,6 +115,9 @@ DOC: dict[str, dict[str, tuple[str, str, str]]] = {
         "stairs": ("array of tables", "", "[[staircase.stairs]] label, start, steps, n_up, "
                    "n_down, n_trials: interleaved staircases (MultiStairHandler)"),
         "interleave": ("string", "random", "random | sequential | fullRandom"),
+        "per_block": ("boolean", "false", "false: the staircase(s) run on across the blocks, "
+                      "n_trials more per block; true: each block starts its own from start "
+                      "(a threshold per block)"),
     },
     "observer": {
         "rating": ("table", "", "Simulated ratings: factor, means, sd_participant, "
@@ -161,6 +164,17 @@ Catch trials (`trial_type = catch`) record the key pressed, the required answer 
 `catch_answer` and `correct`; the analysis' catch rule uses them. `rt_s` is measured
 from the stimulus onset (or the prompt, `rt_reference = "prompt"`); `rt_prompt_s` is
 always the time from the prompt's first flip (`response_onset_s`).
+
+## Staircases over blocks
+
+A staircase design runs `n_trials` trials per block (of each interleaved stair). By
+default one staircase (or set of interleaved stairs) runs on across the blocks: a block
+is a rest, not a new measurement, so block 2 continues from block 1's last level and
+the threshold uses every trial (two blocks of 30 are one staircase of 60). With
+`per_block = true` each block starts a new staircase from `start`: one threshold per
+block, e.g. blocks with different `levels` of the other factors. A resumed session
+replays the recorded answers through the same staircase(s), so it continues at the
+level an unbroken session would have shown.
 """
 
 

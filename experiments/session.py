@@ -79,21 +79,22 @@ class TrialPlan:
 class Staircase:
     """A thin wrapper of PsychoPy's StairHandler / QuestPlusHandler over a factor's levels."""
 
-    def __init__(self, design: ExperimentDesign):
+    def __init__(self, design: ExperimentDesign, n_blocks: int = 1):
         from psychopy import data
 
         s = design.staircase
         self.levels = sorted(float(v) for v in design.factors[s["factor"]])
+        n = s["n_trials"] * n_blocks  # n_trials per block, over the blocks it runs
         if s["method"] == "updown":
             self.handler = data.StairHandler(
                 startVal=s["start"], stepSizes=s["steps"], nUp=s["n_up"], nDown=s["n_down"],
-                nTrials=s["n_trials"], nReversals=0, stepType="lin",
+                nTrials=n, nReversals=0, stepType="lin",
                 minVal=self.levels[0], maxVal=self.levels[-1],
             )  # fmt: skip
         else:
             c = SimulatedObserver.parameters(design)["choice"]
             self.handler = data.QuestPlusHandler(
-                nTrials=s["n_trials"], intensityVals=self.levels,
+                nTrials=n, intensityVals=self.levels,
                 thresholdVals=np.linspace(self.levels[0], self.levels[-1], 21),
                 slopeVals=[1.0, 2.0, 3.5, 5.0, 8.0], lowerAsymptoteVals=[c["guess"]],
                 lapseRateVals=[c["lapse"]], responseVals=[1, 0], stimScale="linear",
@@ -199,21 +200,37 @@ class Session:
                                     durable=self.durable)  # fmt: skip
         self.completed = self.writer.completed
         self._check_resumed()
-        self.staircase = None
-        if self.design.response == "staircase" and self.design.staircase["stairs"]:
-            from experiments.multistair import MultiStaircase
-
-            levels = sorted(float(v) for v in self.design.factors[self.design.staircase["factor"]])
-            seed = self.design.order_seed(self.participant, self.session)
-            self.staircase = MultiStaircase(self.design.staircase, levels, seed,
-                                            len(self.design.blocks))  # fmt: skip
-        elif self.design.response == "staircase":
-            self.staircase = Staircase(self.design)
-        if self.staircase is not None:
+        self.staircase, self._stair_block, self._n_stairs = None, None, 0
+        if self.design.response == "staircase":
+            self._stair_at(None)
             for row in self.completed:  # replay: the same answers give the same next level
                 if row["trial_type"] == "main":
-                    self.staircase.next()
+                    self._stair_at(row["block"]).next()
                     self.staircase.add(row["correct"] == "1", float(row["staircase_intensity"]))
+
+    def _stair_at(self, block: str | None):
+        """The staircase of a main trial of ``block`` (None: build the session's first).
+
+        One staircase runs on over the blocks (``n_trials`` per block); with
+        ``per_block = true`` each block starts a new one from the start level.
+        """
+        s = self.design.staircase
+        per_block = bool(s.get("per_block"))
+        if self.staircase is not None and (not per_block or self._stair_block in (None, block)):
+            self._stair_block = block or self._stair_block
+            return self.staircase
+        if self.staircase is not None:
+            self._stair_block, self._n_stairs = block, self._n_stairs + 1
+        n_blocks = 1 if per_block else len(self.design.blocks)
+        if s["stairs"]:
+            from experiments.multistair import MultiStaircase
+
+            levels = sorted(float(v) for v in self.design.factors[s["factor"]])
+            seed = self.design.order_seed(self.participant, self.session) + self._n_stairs
+            self.staircase = MultiStaircase(s, levels, seed, n_blocks)
+        else:
+            self.staircase = Staircase(self.design, n_blocks)
+        return self.staircase
 
     # -- planning ----------------------------------------------------------------------
 
@@ -295,8 +312,8 @@ class Session:
         return names[int(np.random.default_rng(seed).integers(len(names)))]
 
     def _staircase_plan(self, plan: TrialPlan) -> None:
-        level = self.staircase.next() if plan.trial.trial_type == "main" else max(
-            self.staircase.levels)  # fmt: skip
+        main = plan.trial.trial_type == "main"
+        level = self._stair_at(plan.trial.block).next() if main else max(self.staircase.levels)
         factor = self.design.staircase["factor"]
         plan.intensity = level
         if plan.trial.trial_type == "main":

@@ -1,0 +1,154 @@
+"""A single staircase (StairHandler / QuestPlusHandler) over several blocks (issue 20).
+
+One staircase runs on across the blocks, ``n_trials`` more per block (a two-block run
+equals a one-block run of twice the trials); ``per_block = true`` starts a new one in
+each block. A session killed (SIGKILL, in a window under Xvfb) in block 2 resumes with
+the staircase replayed from the recorded answers: the same levels as an unbroken run.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from experiments_support import ROOT, SYNERGY, read_tsv, video_set
+from xvfb_display import xvfb_display  # noqa: F401
+
+from experiments import design as edesign
+from experiments.session import Session
+from experiments.stimset import resolve
+
+STAIRS = """
+[experiment]
+name = "stairs"
+seed = 8
+response = "staircase"
+
+[display]
+window = "400x300"
+stimulus_height_deg = 3.0
+
+[stimuli]
+manifest = "{manifest}"
+
+[factors]
+source = ["synth"]
+morph = [0.2, 0.4, 0.6, 0.8, 1.0]
+
+[response]
+target = {{ source = "original" }}
+
+[timeline]
+fixation_s = 0.05
+blank_s = 0.05
+response_window_s = 3.0
+
+[staircase]
+factor = "morph"
+method = "{method}"
+steps = [0.2]
+n_down = 2
+n_trials = {n_trials}
+per_block = {per_block}
+{blocks}
+[observer.choice]
+threshold = 0.5
+width = 0.1
+
+[observer.rt]
+shift_s = 0.2
+mu = -1.6
+sigma = 0.3
+"""
+TWO_BLOCKS = '[[blocks]]\nname = "a"\n\n[[blocks]]\nname = "b"\n'
+KEYS = ("trial", "block", "staircase_intensity", "response", "correct")
+
+
+@pytest.fixture(scope="module")
+def morph_set(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("morph-stairs")
+    levels = {"source": ["original", "synth"], "morph": [0.2, 0.4, 0.6, 0.8, 1.0]}
+    return video_set(folder / "stim", levels, seconds=0.1)
+
+
+def stairs_design(path: Path, manifest: Path, method: str = "updown", n_trials: int = 6,
+                  per_block: bool = False, blocks: str = TWO_BLOCKS) -> Path:  # fmt: skip
+    path.write_text(STAIRS.format(manifest=manifest, method=method, n_trials=n_trials,
+                                  per_block=str(per_block).lower(), blocks=blocks))  # fmt: skip
+    return path
+
+
+def _simulate(path: Path, out: Path, resume: bool = False) -> list[dict]:
+    d = edesign.load(path)
+    return Session(d, "01", "1", out, resolve(d), simulate=2, resume=resume).simulate()
+
+
+def _key(rows: list[dict]) -> list[tuple]:
+    """The compared columns of rows from ``simulate`` (values) or a TSV (strings)."""
+    def text(k, v):
+        if k == "staircase_intensity":
+            return float(v)
+        return str(int(v)) if isinstance(v, bool) else str(v)
+
+    return [tuple(text(k, r[k]) for k in KEYS) for r in rows]
+
+
+@pytest.mark.parametrize("method", ["updown", "questplus"])
+def test_one_staircase_runs_on_across_two_blocks(morph_set, tmp_path, method):
+    two = _simulate(stairs_design(tmp_path / "two.toml", morph_set, method), tmp_path / "a")
+    assert [r["block"] for r in two] == ["a"] * 6 + ["b"] * 6
+    one = _simulate(stairs_design(tmp_path / "one.toml", morph_set, method, n_trials=12,
+                                  blocks=""), tmp_path / "b")  # fmt: skip
+    # block b continues block a's staircase: the levels of one block of 12 trials
+    assert [r["staircase_intensity"] for r in two] == [r["staircase_intensity"] for r in one]
+    assert len({r["staircase_intensity"] for r in two}) > 1  # it moved
+
+
+def test_per_block_staircases_start_again_in_each_block(morph_set, tmp_path):
+    path = stairs_design(tmp_path / "d.toml", morph_set, per_block=True)
+    rows = _simulate(path, tmp_path / "a")
+    a, b = rows[:6], rows[6:]
+    assert [r["block"] for r in b] == ["b"] * 6
+    assert a[0]["staircase_intensity"] == b[0]["staircase_intensity"] == 1.0
+    assert a[-1]["staircase_intensity"] != 1.0  # block a's staircase went down first
+    # cut in block 2 and resumed: block b's own staircase is replayed, same levels
+    _simulate(path, tmp_path / "b")
+    tsv = next((tmp_path / "b").rglob("*_beh.tsv"))
+    tsv.write_text("".join(tsv.read_text().splitlines(keepends=True)[:10]))  # 9 trials
+    _simulate(path, tmp_path / "b", resume=True)
+    assert _key(read_tsv(tsv)) == _key(rows)
+
+
+def test_bad_per_block_names_the_key(morph_set, tmp_path):
+    path = stairs_design(tmp_path / "d.toml", morph_set)
+    path.write_text(path.read_text().replace("per_block = false", 'per_block = "yes"'))
+    with pytest.raises(edesign.DesignError, match=r"\[staircase.per_block\] must be bool"):
+        edesign.load(path)
+
+
+def test_sigkill_in_block_two_then_resume_replays_the_staircase(
+        morph_set, tmp_path, xvfb_display):  # noqa: F811  # fmt: skip
+    path = stairs_design(tmp_path / "d.toml", morph_set)
+    whole = _simulate(path, tmp_path / "whole")
+    cmd = [*SYNERGY, "experiment", "run", str(path), "--participant", "01", "--out",
+           str(tmp_path / "cut"), "--simulate", "2", "--window", "400x300"]  # fmt: skip
+    tsv = tmp_path / "cut" / "sub-01" / "ses-1" / "beh" / "sub-01_ses-1_task-stairs_beh.tsv"
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)  # fmt: skip
+    deadline = time.monotonic() + 180
+    while time.monotonic() < deadline and (not tsv.exists() or len(read_tsv(tsv)) < 8):
+        time.sleep(0.02)
+    os.kill(proc.pid, signal.SIGKILL)  # two trials into block b
+    proc.wait()
+    cut = read_tsv(tsv)
+    assert 8 <= len(cut) < 12 and cut[-1]["block"] == "b"
+    resumed = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, cwd=ROOT,
+                             timeout=300)  # fmt: skip
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    rows = read_tsv(tsv)
+    assert rows[: len(cut)] == cut  # the recorded trials untouched
+    assert _key(rows) == _key(whole)  # block b's levels as in the unbroken run
