@@ -383,20 +383,26 @@ def _staircase(path: Path, raw: dict, kind: str, factors: dict) -> dict:
     levels = factors[factor]
     if not all(isinstance(v, int | float) for v in levels):
         fail(path, f"factors.{factor}", "the staircase factor needs numeric levels")
+    if len(levels) < 2:
+        fail(path, f"factors.{factor}", "the staircase factor needs at least 2 levels")
     s["method"] = s.get("method", "updown")
     if s["method"] not in ("updown", "questplus"):
         fail(path, "staircase.method", f"{s['method']!r}: use updown or questplus")
     s["start"] = _typed(path, "staircase.start", s.get("start", max(levels)), float)
-    s["steps"] = s.get("steps", [abs(max(levels) - min(levels)) / 4.0])
+    from experiments import multistair
+
+    steps = s.get("steps", [abs(max(levels) - min(levels)) / 4.0])
+    s["steps"] = multistair.check_steps(path, "staircase.steps", steps)
+    if "start" in raw.get("staircase", {}):
+        multistair.check_start(path, "staircase.start", s["start"], levels)
+    multistair.check_factor_use(path, raw, factor)
     s["n_up"] = _typed(path, "staircase.n_up", s.get("n_up", 1), int)
     s["n_down"] = _typed(path, "staircase.n_down", s.get("n_down", 3), int)
     s["n_trials"] = _typed(path, "staircase.n_trials", s.get("n_trials", 30), int)
     if s["n_trials"] < 1:
         fail(path, "staircase.n_trials", "must be at least 1")
     s["per_block"] = _typed(path, "staircase.per_block", s.get("per_block", False), bool)
-    from experiments.multistair import check_stairs
-
-    check_stairs(path, s)
+    multistair.check_stairs(path, s, levels)
     return s
 
 

@@ -32,8 +32,44 @@ STAIR_KEYS = ("label", "start", "steps", "n_up", "n_down", "n_trials")
 MAX_STAIRS = 16
 
 
-def check_stairs(path: Path, s: dict) -> None:
-    """Validate ``stairs`` and ``interleave`` of ``[staircase]`` (in place)."""
+def check_steps(path: Path, key: str, steps) -> list[float]:
+    """``steps`` as a non-empty list of positive numbers (PsychoPy's ``stepSizes``)."""
+    from experiments.design import fail
+
+    if isinstance(steps, int | float) and not isinstance(steps, bool):
+        steps = [steps]  # one step size, as PsychoPy takes it
+    if not isinstance(steps, list) or not steps or not all(
+            isinstance(v, int | float) and not isinstance(v, bool) and v > 0 for v in steps):
+        fail(path, key, f"{steps!r}: give a non-empty list of positive step sizes")
+    return [float(v) for v in steps]
+
+
+def check_start(path: Path, key: str, start: float, levels: list) -> None:
+    """A start level outside the factor's levels would spend trials at a clamped level."""
+    from experiments.design import fail
+
+    if not min(levels) <= start <= max(levels):
+        fail(path, key, f"{start:g} is outside the staircase factor's levels "
+             f"[{min(levels):g}, {max(levels):g}]")  # fmt: skip
+
+
+def check_factor_use(path: Path, raw: dict, factor: str) -> None:
+    """The staircase sets ``factor`` on each trial: no block or group may fix it."""
+    from experiments.design import fail
+
+    between = raw.get("counterbalance", {}).get("between")
+    if between == factor:
+        fail(path, "counterbalance.between", f"{factor!r} is the staircase factor; the "
+             "staircase sets its level on each trial")  # fmt: skip
+    for i, block in enumerate(raw.get("blocks", [])):
+        if isinstance(block, dict) and factor in (block.get("levels") or {}):
+            fail(path, f"blocks.{i}.levels.{factor}", "the staircase sets the staircase "
+                 "factor on each trial; a block cannot restrict its levels")  # fmt: skip
+
+
+def check_stairs(path: Path, s: dict, levels: list) -> None:
+    """Validate ``stairs`` and ``interleave`` of ``[staircase]`` (in place; ``levels``: the
+    staircase factor's levels)."""
     from experiments.design import _LABEL, _typed, fail
 
     stairs = s.get("stairs")
@@ -61,7 +97,9 @@ def check_stairs(path: Path, s: dict) -> None:
         entry = {"label": label}
         for key, kind in (("start", float), ("n_up", int), ("n_down", int), ("n_trials", int)):
             entry[key] = _typed(path, f"staircase.stairs.{i}.{key}", st.get(key, s[key]), kind)
-        entry["steps"] = st.get("steps", s["steps"])
+        entry["steps"] = check_steps(path, f"staircase.stairs.{i}.steps",
+                                     st.get("steps", s["steps"]))  # fmt: skip
+        check_start(path, f"staircase.stairs.{i}.start", entry["start"], levels)
         out.append(entry)
     if len({e["label"] for e in out}) != len(out):
         fail(path, "staircase.stairs", "stair labels must be distinct")

@@ -8,7 +8,9 @@ the staircase replayed from the recorded answers: the same levels as an unbroken
 
 from __future__ import annotations
 
+import json
 import os
+import re
 import signal
 import subprocess
 import time
@@ -152,3 +154,44 @@ def test_sigkill_in_block_two_then_resume_replays_the_staircase(
     rows = read_tsv(tsv)
     assert rows[: len(cut)] == cut  # the recorded trials untouched
     assert _key(rows) == _key(whole)  # block b's levels as in the unbroken run
+
+
+HOSTILE = [  # (overrides, the line's key and problem): each passed `check`, then failed or
+    # misled at run (IndexError / TypeError in StairHandler, trials at a clamped level,
+    # a group or block level the staircase silently overrode)
+    ({"staircase.steps": []}, "[staircase.steps] []: give a non-empty list"),
+    ({"staircase.steps": ["a"]}, "[staircase.steps] ['a']: give a non-empty list"),
+    ({"staircase.start": 5.0}, "[staircase.start] 5 is outside the staircase factor's levels"),
+    ({"staircase.method": "questplus", "staircase.start": -1.0}, "[staircase.start] -1 is "),
+    ({"counterbalance.between": "morph"}, "[counterbalance.between] 'morph' is the staircase"),
+    ({"blocks": [{"name": "a", "levels": {"morph": [0.2]}}]}, "[blocks.0.levels.morph] the "),
+    ({"factors.morph": [0.6]}, "[factors.morph] the staircase factor needs at least 2 levels"),
+    ({"staircase.stairs": [{"label": "x", "steps": []}, {"label": "y"}]},
+     "[staircase.stairs.0.steps] []: give a non-empty list"),
+    ({"staircase.stairs": [{"label": "x"}, {"label": "y", "start": 2.0}]},
+     "[staircase.stairs.1.start] 2 is outside"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("overrides, line", HOSTILE, ids=[h[1][:24] for h in HOSTILE])
+def test_hostile_staircase_values_are_refused_by_check(morph_set, tmp_path, capsys, overrides,
+                                                        line):  # fmt: skip
+    from synergy_core.cli import main
+
+    path = stairs_design(tmp_path / "d.toml", morph_set)
+    with pytest.raises(edesign.DesignError, match=re.escape(line)):
+        edesign.load(path, overrides)
+    args = [a for k, v in overrides.items() for a in ("--set", f"{k}={json.dumps(v)}")]
+    values = [x for v in overrides.values() for x in (v if isinstance(v, list) else [v])]
+    if not any(isinstance(x, dict) for x in values):  # --set takes TOML: no inline tables here
+        assert main(["experiment", "check", str(path), *args]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and line in err[0] and str(path) in err[0]
+
+
+def test_one_step_size_may_be_a_number(morph_set, tmp_path):
+    path = stairs_design(tmp_path / "d.toml", morph_set)
+    path.write_text(path.read_text().replace("steps = [0.2]", "steps = 0.2"))
+    assert edesign.load(path).staircase["steps"] == [0.2]
+    rows = _simulate(path, tmp_path / "a")
+    assert [r["staircase_intensity"] for r in rows][:3] == [1.0, 0.8, 0.6]
