@@ -78,3 +78,25 @@ def read(path: Path, raw: dict) -> tuple[dict, list[dict]] | None:
                 factors[n].append(v)
         out.append(cond)
     return factors, out
+
+
+def used(design) -> list[dict]:
+    """Every condition a session of ``design`` may show, with its target and staircase level.
+
+    The blocks' conditions (all groups), all conditions when there are practice trials,
+    each with every level of a staircase's factor; choices add the target condition.
+    """
+    conds = [c for b in design.blocks for c in design.block_conditions(b, None)]
+    if design.practice_trials:
+        conds += design.conditions()
+    factor = design.staircase.get("factor")
+    if factor:
+        conds = [c | {factor: v} for c in conds for v in design.factors[factor]]
+    target = design.response_opts.get("target") or {}
+    if target:
+        conds += [c | dict(target) for c in conds]
+    out: list[dict] = []
+    for c in conds:
+        if c not in out:
+            out.append(c)
+    return out

@@ -223,6 +223,13 @@ def check_factors(design: ExperimentDesign, stimset: StimulusSet | None) -> None
         for level in list(levels) + [v for f, v in target.items() if f == factor]:
             if not any(_same(t, level) for t in columns[factor]):
                 fail(design.path, f"factors.{factor}", f"level {level!r} is not in {where}")
+    if stimset is not None:  # each level is there; now each condition shown (issue 20)
+        from experiments.conditions import used
+
+        for cond in used(design):
+            if not stimset.matching(cond):
+                key = "conditions.file" if design.condition_rows is not None else "factors"
+                fail(design.path, key, f"no stimulus in {where} for the condition {cond}")
 
 
 def verify(stimset: StimulusSet, rows: list[dict]) -> None:

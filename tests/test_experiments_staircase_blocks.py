@@ -195,3 +195,36 @@ def test_one_step_size_may_be_a_number(morph_set, tmp_path):
     assert edesign.load(path).staircase["steps"] == [0.2]
     rows = _simulate(path, tmp_path / "a")
     assert [r["staircase_intensity"] for r in rows][:3] == [1.0, 0.8, 0.6]
+
+
+@pytest.mark.parametrize("how", ["conditions", "staircase"])
+def test_check_refuses_a_condition_without_a_stimulus(tmp_path, capsys, how):
+    """Every level is in the manifest, one combination is not: before, `check` passed
+    and the run stopped (a conditions file, or a staircase level missing for the target)."""
+    import csv
+
+    from synergy_core.cli import main
+
+    levels = {"source": ["original", "synth"], "morph": [0.2, 0.6, 1.0]}
+    manifest = video_set(tmp_path / "stim", levels, seconds=0.1)
+    with open(manifest, newline="") as f:
+        rows = list(csv.DictReader(f))
+    gone = [r for r in rows if r["source"] == "original" and float(r["morph"]) == 0.6]
+    with open(manifest, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(r for r in rows if r not in gone)
+    if how == "staircase":
+        path = stairs_design(tmp_path / "d.toml", manifest)
+        path.write_text(path.read_text().replace("[0.2, 0.4, 0.6, 0.8, 1.0]", "[0.2, 0.6, 1.0]"))
+        key = "[factors] no stimulus"
+    else:
+        (tmp_path / "c.csv").write_text("source,morph\nsynth,0.2\noriginal,0.6\n")
+        path = tmp_path / "d.toml"
+        path.write_text(f'[experiment]\nname = "cov"\nresponse = "rating"\n[stimuli]\n'
+                        f'manifest = "{manifest}"\n[conditions]\nfile = "c.csv"\n')
+        key = "[conditions.file] no stimulus"
+    assert main(["experiment", "check", str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and key in err[0] and "'source': 'original'" in err[0], err
+    assert "'morph': 0.6" in err[0]
