@@ -20,6 +20,37 @@ def x_positions(n: int, height_deg: float) -> list[float]:
     return [(i - (n - 1) / 2.0) * SPACING * height_deg for i in range(n)]
 
 
+def centres_deg(design) -> list[float]:
+    """Horizontal centres (degrees) of a choice design's stimuli, as the session places them."""
+    kind, opts = design.response, design.response_opts
+    h = design.display["stimulus_height_deg"]
+    if kind == "nafc" or opts.get("method") == "mouse":
+        return x_positions(opts["alternatives"], h)
+    if opts.get("layout", "side-by-side") == "sequential":
+        return [0.0]
+    return [-0.75 * h, 0.75 * h]  # experiments.session: the PairStimulus side by side
+
+
+def check_fit(design) -> None:
+    """Every alternative's centre lies inside the window (else it cannot be seen or clicked).
+
+    The window is ``display.width_cm`` wide at ``distance_cm``; degrees are converted as
+    PsychoPy's ``deg2cm`` does (``correctFlat = False``: 0.017455 cm per degree per cm).
+    """
+    from experiments.design import fail
+
+    if design.response not in ("2afc", "nafc", "staircase") or "live" in design.stimuli:
+        return
+    d = design.display
+    half = d["width_cm"] / 2.0 / (d["distance_cm"] * 0.017455)
+    far = max(abs(x) for x in centres_deg(design))
+    if far > half:
+        fail(design.path, "display.stimulus_height_deg",
+             f"{d['stimulus_height_deg']:g} puts the outer alternatives' centres at "
+             f"+-{far:.1f} deg, outside the window (+-{half:.1f} deg at width_cm "
+             f"{d['width_cm']:g}, distance_cm {d['distance_cm']:g}); use a smaller height")
+
+
 class RowStimulus:
     """``n`` videos side by side, played together (``videos`` from the left)."""
 

@@ -510,6 +510,9 @@ def load(path: str | Path, overrides: dict | None = None) -> ExperimentDesign:
     if design.catch and kind == "staircase":
         fail(path, "catch", "a staircase design has no catch trials (its trials are the "
              "staircase's steps)")  # fmt: skip
+    from experiments.choice import check_fit
+
+    check_fit(design)
     from experiments.observer import SimulatedObserver
 
     SimulatedObserver.validate(design)

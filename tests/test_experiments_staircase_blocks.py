@@ -228,3 +228,23 @@ def test_check_refuses_a_condition_without_a_stimulus(tmp_path, capsys, how):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and key in err[0] and "'source': 'original'" in err[0], err
     assert "'morph': 0.6" in err[0]
+
+
+@pytest.mark.parametrize("overrides, far", [
+    ({"response.alternatives": 8}, "+-31.5 deg"),  # 3.5 x 1.5 x 6 deg: two-thirds off-screen
+    ({"display.stimulus_height_deg": 40.0}, "+-60.0 deg"),
+    ({"display.stimulus_height_deg": 12.0, "display.width_cm": 20.0}, "+-18.0 deg"),
+])  # fmt: skip
+def test_choices_that_do_not_fit_the_window_are_refused(tmp_path, overrides, far):
+    """Before, `check` passed and the outer alternatives were drawn outside the window
+    (unseen; a mouse answer impossible); simulations did not notice."""
+    path = tmp_path / "d.toml"
+    path.write_text('[experiment]\nname = "fit"\nresponse = "nafc"\n[display]\n'
+                    'stimulus_height_deg = 6.0\n[stimuli]\nmanifest = "m.csv"\n'
+                    '[factors]\nsource = ["pca"]\n[response]\nalternatives = 3\n'
+                    'method = "mouse"\ntarget = { source = "original" }\n')
+    assert edesign.load(path).response_opts["alternatives"] == 3  # +-9 deg: fits
+    with pytest.raises(edesign.DesignError, match=re.escape(far)) as err:
+        edesign.load(path, overrides)
+    assert "[display.stimulus_height_deg]" in str(err.value) and "outside the window" in str(
+        err.value)  # fmt: skip
