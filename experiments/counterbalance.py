@@ -149,6 +149,10 @@ def check(path: Path, raw: dict, blocks: list[dict], keys: list[str], factors: d
         if out[name] == "permutation" and n > 8:
             fail(path, f"counterbalance.{name}", f"a full permutation of {n} items has more "
                  f"than {MAX_ORDERS} orders; use latin or williams")  # fmt: skip
+    method = raw.get("response", {}).get("method", "keys")
+    if out["keys"] != "none" and method != "keys":
+        fail(path, "counterbalance.keys", f"a response by {method} has no key mapping to "
+             "counterbalance (its scale or stimuli do not follow the keys); use none")
     if out["blocks"] != "none" and len(blocks) < 2:
         fail(path, "counterbalance.blocks", "needs at least 2 [[blocks]] to reorder")
     if out["between"] and any(out["between"] in b.get("levels", {}) for b in blocks):

@@ -248,3 +248,17 @@ def test_choices_that_do_not_fit_the_window_are_refused(tmp_path, overrides, far
         edesign.load(path, overrides)
     assert "[display.stimulus_height_deg]" in str(err.value) and "outside the window" in str(
         err.value)  # fmt: skip
+
+
+@pytest.mark.parametrize("method", ["slider", "vas"])
+def test_key_counterbalancing_of_a_mouse_scale_is_refused(tmp_path, method):
+    """Before, a reversed key mapping was recorded (cb_keys) but the slider's direction was
+    not reversed: the counterbalancing the sidecar claimed did not happen."""
+    path = tmp_path / "d.toml"
+    path.write_text('[experiment]\nname = "cbk"\nresponse = "rating"\n[stimuli]\n'
+                    'manifest = "m.csv"\n[factors]\nsource = ["pca"]\n[response]\n'
+                    f'method = "{method}"\n[counterbalance]\nkeys = "reverse"\n')
+    with pytest.raises(edesign.DesignError, match=re.escape(
+            f"[counterbalance.keys] a response by {method} has no key mapping")):  # fmt: skip
+        edesign.load(path)
+    assert edesign.load(path, {"counterbalance.keys": "none"}).counterbalance["keys"] == "none"
