@@ -175,6 +175,17 @@ the threshold uses every trial (two blocks of 30 are one staircase of 60). With
 block, e.g. blocks with different `levels` of the other factors. A resumed session
 replays the recorded answers through the same staircase(s), so it continues at the
 level an unbroken session would have shown.
+
+## Checked before a session
+
+Besides each key's type and range, `synergy experiment check` (and `run`) refuse: a
+condition the session may show (a block's, a practice trial's, with each staircase
+level and the choice target) that has no stimulus in the manifest, even when each level
+is there; staircase `steps` that are not positive numbers, a `start` outside the
+staircase factor's levels, a staircase factor with one level, or one fixed by
+`counterbalance.between` or a block's `levels`; choices whose outer alternatives'
+centres fall outside the window (`stimulus_height_deg` at `width_cm`, `distance_cm`);
+`counterbalance.keys` with a slider, vas or mouse response.
 """
 
 
