@@ -43,6 +43,9 @@ def check(path: Path, raw: dict, keys: list[str]) -> dict:
            "key": _typed(path, "catch.key", spec.get("key", "space"), str)}  # fmt: skip
     if not out["key"] or out["key"] == "escape":
         fail(path, "catch.key", f"{out['key']!r}: give a key name (not escape)")
+    from experiments.responses import check_key_names
+
+    check_key_names(path, "catch.key", [out["key"]])
     if out["key"] in keys:
         fail(path, "catch.key", f"{out['key']!r} is also a response key; pick another")
     text = spec.get("text", DEFAULT_TEXT.format(key=out["key"].upper()))

@@ -45,6 +45,25 @@ def default_keys(kind: str, n: int) -> list[str]:
     return ["y", "n"] if kind == "yesno" else ["left", "right"]
 
 
+def key_names() -> frozenset[str]:
+    """The key names PsychoPy's ``Keyboard`` reports (on Linux, Windows or macOS)."""
+    from psychopy.hardware import keyboard
+
+    tables = (keyboard.keyNamesLinux, keyboard.keyNamesWin, keyboard.keyNamesMac)
+    return frozenset(v for t in tables for v in t.values())
+
+
+def check_key_names(path: Path, key: str, names: list[str]) -> None:
+    """Refuse a key name the keyboard never reports (it could never be pressed)."""
+    from experiments.design import fail
+
+    known = key_names()
+    for name in names:
+        if name not in known:
+            fail(path, key, f"{name!r} is no PsychoPy key name (e.g. space, return, left, "
+                 "a, 1, num_1; lower case)")  # fmt: skip
+
+
 def check_keys(path: Path, r: dict, kind: str) -> None:
     """Validate and fill ``keys``, ``method`` and ``alternatives`` of ``[response]`` (in place)."""
     from experiments.design import _typed, fail
@@ -68,6 +87,7 @@ def check_keys(path: Path, r: dict, kind: str) -> None:
         want = n if kind == "nafc" else 2
         if len(keys) != want:
             fail(path, "response.keys", f"a {kind} response needs {want} keys, got {len(keys)}")
+    check_key_names(path, "response.keys", keys)
     r["keys"] = keys
     method = r.get("method", "keys")
     if method not in METHODS[kind]:

@@ -262,3 +262,21 @@ def test_key_counterbalancing_of_a_mouse_scale_is_refused(tmp_path, method):
             f"[counterbalance.keys] a response by {method} has no key mapping")):  # fmt: skip
         edesign.load(path)
     assert edesign.load(path, {"counterbalance.keys": "none"}).counterbalance["keys"] == "none"
+
+
+@pytest.mark.parametrize("overrides, line", [
+    ({"catch.key": "Space"}, "[catch.key] 'Space' is no PsychoPy key name"),
+    ({"catch.key": "spacebar"}, "[catch.key] 'spacebar' is no PsychoPy key name"),
+    ({"response.keys": ["1", "2", "3", "4", "5", "6", "seven"]},
+     "[response.keys] 'seven' is no PsychoPy key name"),
+])  # fmt: skip
+def test_keys_the_keyboard_never_reports_are_refused(tmp_path, overrides, line):
+    """Before, `check` passed and the key could never be pressed: every catch trial
+    failed (the participant then excluded by the catch rule), or a point never answered."""
+    path = tmp_path / "d.toml"
+    path.write_text('[experiment]\nname = "keys"\nresponse = "rating"\n[stimuli]\n'
+                    'manifest = "m.csv"\n[factors]\nsource = ["pca"]\n[catch]\ncount = 1\n')
+    assert edesign.load(path).catch["key"] == "space"
+    assert edesign.load(path, {"catch.key": "return"}).catch["key"] == "return"
+    with pytest.raises(edesign.DesignError, match=re.escape(line)):
+        edesign.load(path, overrides)
