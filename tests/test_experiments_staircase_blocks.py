@@ -280,3 +280,35 @@ def test_keys_the_keyboard_never_reports_are_refused(tmp_path, overrides, line):
     assert edesign.load(path, {"catch.key": "return"}).catch["key"] == "return"
     with pytest.raises(edesign.DesignError, match=re.escape(line)):
         edesign.load(path, overrides)
+
+
+STAIRS_TABLES = ('[[staircase.stairs]]\nlabel = "high"\nstart = 1.0\nn_trials = 4\n\n'
+                 '[[staircase.stairs]]\nlabel = "low"\nstart = 0.2\nn_trials = 4\n\n')
+
+
+@pytest.mark.parametrize("per_block", [False, True])
+def test_interleaved_stairs_per_block_or_across_blocks_resume_alike(morph_set, tmp_path,
+                                                                     per_block):  # fmt: skip
+    path = stairs_design(tmp_path / "d.toml", morph_set, per_block=per_block,
+                         blocks=STAIRS_TABLES + TWO_BLOCKS)  # fmt: skip
+    rows = _simulate(path, tmp_path / "a")
+    assert [r["block"] for r in rows] == ["a"] * 8 + ["b"] * 8
+    first = {}
+    for r in rows[8:]:
+        first.setdefault(r["staircase_label"], r["staircase_intensity"])
+    last_a = {r["staircase_label"]: r["staircase_intensity"] for r in rows[:8]}
+    if per_block:  # each block's stairs start again at their start levels
+        assert first == {"high": 1.0, "low": 0.2}
+    else:  # the stairs run on: as one block of 8 trials per stair
+        one = stairs_design(tmp_path / "one.toml", morph_set,
+                            blocks=STAIRS_TABLES.replace("n_trials = 4", "n_trials = 8"))
+        whole = _simulate(one, tmp_path / "one")
+        assert [(r["staircase_label"], r["staircase_intensity"]) for r in rows] == [
+            (r["staircase_label"], r["staircase_intensity"]) for r in whole]  # fmt: skip
+        assert last_a != {"high": 1.0, "low": 0.2}
+    _simulate(path, tmp_path / "b")
+    tsv = next((tmp_path / "b").rglob("*_beh.tsv"))
+    tsv.write_text("".join(tsv.read_text().splitlines(keepends=True)[:12]))  # 3 into block b
+    _simulate(path, tmp_path / "b", resume=True)
+    assert [r["staircase_label"] for r in read_tsv(tsv)] == [r["staircase_label"] for r in rows]
+    assert _key(read_tsv(tsv)) == _key(rows)
