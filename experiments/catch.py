@@ -53,6 +53,21 @@ def check(path: Path, raw: dict, keys: list[str]) -> dict:
     return out
 
 
+def check_blocks(design) -> None:
+    """A ``proportion`` that rounds to no catch trial in a block is refused (naming it)."""
+    from experiments.design import fail
+
+    spec = design.catch
+    if not spec or spec["count"] or not spec["proportion"]:
+        return
+    for block in design.blocks:
+        n = len(design.block_conditions(block, None)) * block["repeats"]
+        if n_catch(spec, n) == 0:
+            fail(design.path, "catch.proportion", f"{spec['proportion']:g} of block "
+                 f"{block['name']!r}'s {n} trials rounds to no catch trial; use a larger "
+                 "proportion or count")  # fmt: skip
+
+
 def n_catch(spec: dict, n_block: int) -> int:
     """Catch trials in a block of ``n_block`` regular trials."""
     if not spec:

@@ -513,6 +513,7 @@ def load(path: str | Path, overrides: dict | None = None) -> ExperimentDesign:
     from experiments.choice import check_fit
 
     check_fit(design)
+    catch_trials.check_blocks(design)
     from experiments.observer import SimulatedObserver
 
     SimulatedObserver.validate(design)

@@ -185,7 +185,10 @@ is there; staircase `steps` that are not positive numbers, a `start` outside the
 staircase factor's levels, a staircase factor with one level, or one fixed by
 `counterbalance.between` or a block's `levels`; choices whose outer alternatives'
 centres fall outside the window (`stimulus_height_deg` at `width_cm`, `distance_cm`);
-`counterbalance.keys` with a slider, vas or mouse response.
+`counterbalance.keys` with a slider, vas or mouse response; a response or catch key
+that PsychoPy's keyboard never reports (key names are lower case: `space`, `return`,
+`left`, `a`, `1`, `num_1`); a catch `proportion` that rounds to no catch trial in a
+block.
 """
 
 

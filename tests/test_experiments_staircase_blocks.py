@@ -312,3 +312,18 @@ def test_interleaved_stairs_per_block_or_across_blocks_resume_alike(morph_set, t
     _simulate(path, tmp_path / "b", resume=True)
     assert [r["staircase_label"] for r in read_tsv(tsv)] == [r["staircase_label"] for r in rows]
     assert _key(read_tsv(tsv)) == _key(rows)
+
+
+def test_catch_proportion_that_rounds_to_no_catch_trial_is_refused(tmp_path):
+    """Before, `check` passed and the session had no catch trial at all (the catch rule
+    then had nothing to score)."""
+    path = tmp_path / "d.toml"
+    path.write_text('[experiment]\nname = "c"\nresponse = "rating"\n[stimuli]\n'
+                    'manifest = "m.csv"\n[factors]\nsource = ["pca", "offline"]\n'
+                    '[[blocks]]\nname = "a"\nrepeats = 5\n[[blocks]]\nname = "b"\n'
+                    'repeats = 1\n[catch]\nproportion = 0.1\n')
+    with pytest.raises(edesign.DesignError, match=re.escape(
+            "[catch.proportion] 0.1 of block 'b''s 2 trials rounds to no catch trial")):
+        edesign.load(path)
+    d = edesign.load(path, {"catch.proportion": 0.5})  # 5 in block a, 1 in block b
+    assert [t.trial_type for t in d.trials("1", "1")].count("catch") == 6
