@@ -43,11 +43,29 @@ def check(path: Path, raw: dict, keys: list[str]) -> dict:
            "key": _typed(path, "catch.key", spec.get("key", "space"), str)}  # fmt: skip
     if not out["key"] or out["key"] == "escape":
         fail(path, "catch.key", f"{out['key']!r}: give a key name (not escape)")
+    from experiments.responses import check_key_names
+
+    check_key_names(path, "catch.key", [out["key"]])
     if out["key"] in keys:
         fail(path, "catch.key", f"{out['key']!r} is also a response key; pick another")
     text = spec.get("text", DEFAULT_TEXT.format(key=out["key"].upper()))
     out["text"] = _typed(path, "catch.text", text, str)
     return out
+
+
+def check_blocks(design) -> None:
+    """A ``proportion`` that rounds to no catch trial in a block is refused (naming it)."""
+    from experiments.design import fail
+
+    spec = design.catch
+    if not spec or spec["count"] or not spec["proportion"]:
+        return
+    for block in design.blocks:
+        n = len(design.block_conditions(block, None)) * block["repeats"]
+        if n_catch(spec, n) == 0:
+            fail(design.path, "catch.proportion", f"{spec['proportion']:g} of block "
+                 f"{block['name']!r}'s {n} trials rounds to no catch trial; use a larger "
+                 "proportion or count")  # fmt: skip
 
 
 def n_catch(spec: dict, n_block: int) -> int:
