@@ -97,6 +97,41 @@ def summarise(rows: pd.DataFrame, n_boot: int = 2000, seed: int = 0) -> pd.DataF
     return pd.DataFrame(out)
 
 
+def random_effects(rows: pd.DataFrame, factors: list[str]) -> tuple[dict, list[str]]:
+    """The identifiable crossed random effects of a model of ``factors``.
+
+    A random effect is identifiable (apart from the residual) with >= 2 levels and
+    more rows than levels; the stimulus effect also needs more than one stimulus in
+    some cell of ``factors`` (a stimulus that is its own cell is the cell mean).
+
+    Returns
+    -------
+    vc : dict
+        ``vc_formula`` of statsmodels MixedLM (``participant``, ``stimulus``).
+    notes : list of str
+        One line per effect left out, with the reason.
+    """
+    n = len(rows)
+    vc, notes = {}, []
+    if 1 < rows["participant"].nunique() < n:
+        vc["participant"] = "0 + C(participant)"
+    else:
+        notes.append("one participant" if rows["participant"].nunique() < 2
+                     else "each participant rated once")
+    n_stim = rows["stimulus"].nunique()
+    per_cell = rows.groupby(factors, observed=True)["stimulus"].nunique()
+    spans = rows.groupby("stimulus", observed=True)[factors].nunique().max(axis=1)
+    if n_stim < 2 or n_stim >= n:
+        notes.append("each stimulus rated once" if n_stim >= n else "one stimulus")
+    elif (per_cell <= 1).all() and (spans <= 1).all():
+        notes.append(f"one stimulus per cell of {' x '.join(factors)}: the stimulus "
+                     "variance cannot be told from the cell means, so no stimulus random "
+                     "effect")
+    else:
+        vc["stimulus"] = "0 + C(stimulus)"
+    return vc, notes
+
+
 def mixed_model(rows: pd.DataFrame, reference: str | None = None):
     """Fit the crossed random-effects model by REML (statsmodels MixedLM).
 
@@ -119,14 +154,9 @@ def mixed_model(rows: pd.DataFrame, reference: str | None = None):
                        participant=rows["participant"].astype(str),
                        stimulus=rows["stimulus"].astype(str))
     formula = f"rating ~ C(condition, Treatment({ref!r}))"
-    # a random effect is identifiable (apart from the residual) with >= 2 levels and
-    # more rows than levels
-    vc = {name: f"0 + C({name})" for name in ("participant", "stimulus")
-          if 1 < data[name].nunique() < len(data)}
+    vc, notes = random_effects(data, ["condition"])
     if not vc:
-        raise AnalysisError(
-            "no random effect is identifiable (one participant, each stimulus rated once)"
-        )
+        raise AnalysisError("no random effect is identifiable (" + "; ".join(notes) + ")")
     model = smf.mixedlm(formula, data, groups=np.ones(len(data)), re_formula="0",
                         vc_formula=vc)
     fits = []
@@ -213,8 +243,9 @@ def ordinal_model(rows: pd.DataFrame) -> pd.DataFrame:
     -------
     DataFrame
         :data:`MODEL_COLUMNS` with ``model = "ordinal"``: condition effects
-        (log-odds of a higher rating against the first condition) and the cut points
-        (the first as is, the rest as statsmodels' log increments).
+        (log-odds of a higher rating against the first condition) and the thresholds
+        ``threshold a|b`` (``OrderedModel.transform_threshold_params``, not the log
+        increments it optimises), with delta-method standard errors.
     """
     from statsmodels.miscmodels.ordinal_model import OrderedModel
 
@@ -230,13 +261,23 @@ def ordinal_model(rows: pd.DataFrame) -> pd.DataFrame:
         res = model.fit(method="bfgs", disp=False, maxiter=500)
     if not res.mle_retvals.get("converged", True):
         raise AnalysisError("the ordinal model did not converge (too few ratings per level?)")
-    ci = np.asarray(res.conf_int())
-    names = list(exog.columns) + [f"cut {a:g}|{b:g}" for a, b in zip(levels[:-1], levels[1:],
-                                                                     strict=True)]
+    from analysis.ordinal import threshold_jacobian
+
+    k = exog.shape[1]
+    params, cov = np.asarray(res.params), np.asarray(res.cov_params())
+    se = np.sqrt(np.abs(np.diag(cov)))
+    crit = stats.norm.ppf(0.975)
+    th = model.transform_threshold_params(params)[1:-1]
+    J = threshold_jacobian(params[k:])
+    th_se = np.sqrt(np.abs(np.diag(J @ cov[k:, k:] @ J.T)))
+    names = list(exog.columns) + [f"threshold {a:g}|{b:g}"
+                                  for a, b in zip(levels[:-1], levels[1:], strict=True)]
+    est = np.concatenate((params[:k], th))
+    err = np.concatenate((se[:k], th_se))
+    p = np.concatenate((np.asarray(res.pvalues)[:k], np.full(len(th), np.nan)))
     return pd.DataFrame(
-        {"model": "ordinal", "term": names, "estimate": np.asarray(res.params),
-         "se": np.asarray(res.bse), "ci_low": ci[:, 0], "ci_high": ci[:, 1],
-         "p": np.asarray(res.pvalues)}
+        {"model": "ordinal", "term": names, "estimate": est, "se": err,
+         "ci_low": est - crit * err, "ci_high": est + crit * err, "p": p}
     )
 
 
@@ -265,11 +306,13 @@ def contrasts(rows: pd.DataFrame) -> pd.DataFrame:
         warnings.simplefilter("ignore")
         res = pg.pairwise_tests(data=means, dv="rating", padjust="holm", effsize="hedges",
                                 **kwargs)
-    p_corr = "p_corr" if "p_corr" in res.columns else "p-corr"
-    p_unc = "p_unc" if "p_unc" in res.columns else "p-unc"
+    # pingouin 0.7 names the columns p_unc / p_corr (0.5: p-unc / p-corr) and leaves
+    # the corrected column out when there is one comparison (Holm of one p is that p)
+    p_unc = res["p_unc"] if "p_unc" in res.columns else res["p-unc"]
+    p_corr = next((res[c] for c in ("p_corr", "p-corr") if c in res.columns), p_unc)
     return pd.DataFrame({
         "a": res["A"], "b": res["B"], "t": res["T"], "dof": res["dof"],
-        "p_unc": res[p_unc], "p_holm": res[p_corr], "hedges": res["hedges"],
+        "p_unc": p_unc, "p_holm": p_corr, "hedges": res["hedges"],
         "design": "within" if within else "between",
     })
 

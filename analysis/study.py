@@ -65,6 +65,18 @@ def rating_factor(infos: list[SessionInfo], requested: str | None) -> str:
     raise AnalysisError(f"factor {name!r} has one level ({levels}): there is nothing to compare")
 
 
+def _attempt(res: StudyResult, what: str, fn):
+    """Run one model; a failure becomes a one-line note and the analysis goes on."""
+    import numpy as np
+
+    try:
+        return fn()
+    except (AnalysisError, ValueError, np.linalg.LinAlgError) as err:
+        line = str(err).splitlines()[0] if str(err) else type(err).__name__
+        res.notes.append(f"ratings: {what} not fitted: {line}")
+        return None
+
+
 def _ratings(res: StudyResult, kept: pd.DataFrame, factor: str | None, fig_dir: Path) -> None:
     rows = ratings.rating_table(kept, rating_factor(res.infos, factor))
     summary = ratings.summarise(rows)
@@ -72,6 +84,8 @@ def _ratings(res: StudyResult, kept: pd.DataFrame, factor: str | None, fig_dir: 
     try:
         lmm, label = ratings.mixed_model(rows), "LMM"
         title = "Linear mixed model (crossed participant + stimulus)"
+        res.notes += [f"ratings: {n}" for n in ratings.random_effects(
+            rows.assign(stimulus=rows["stimulus"].astype(str)), ["condition"])[1]]
     except AnalysisError as err:
         lmm, label = ratings.fixed_model(rows), "OLS"
         title = "Least squares (no random effect identifiable)"
@@ -80,10 +94,15 @@ def _ratings(res: StudyResult, kept: pd.DataFrame, factor: str | None, fig_dir: 
     res.model_texts[title] = str(lmm.summary())
     stat = "F" if label == "OLS" else "chi2"
     res.model_texts[f"{label} Wald test of condition"] = f"{stat}({df}) = {chi2:.3f}, p = {p:.3g}"
-    res.tables["models"] = pd.concat([ratings.mixed_table(lmm), ratings.ordinal_model(rows)],
-                                     ignore_index=True)
+    models = [_attempt(res, "the condition model's variance intervals",
+                       lambda: ratings.mixed_table(lmm)),
+              _attempt(res, "the ordinal model of condition", lambda: ratings.ordinal_model(rows))]
+    _factorial(res, kept, [factor] if factor else None, models)
+    res.tables["models"] = pd.concat([m for m in models if m is not None], ignore_index=True)
     if rows["participant"].nunique() >= 2:
-        res.tables["contrasts"] = ratings.contrasts(rows)
+        table = _attempt(res, "pairwise contrasts", lambda: ratings.contrasts(rows))
+        if table is not None:
+            res.tables["contrasts"] = table
     else:
         res.notes.append("one participant: no pairwise contrasts between participants' "
                          "means; rating intervals bootstrap that participant's trials")
@@ -94,6 +113,47 @@ def _ratings(res: StudyResult, kept: pd.DataFrame, factor: str | None, fig_dir: 
                                 for r in summary.itertuples())
         + f"; {label} condition effect {stat}({df}) = {chi2:.2f}, p = {p:.3g} (reference {ref})"
     )
+
+
+def _factorial(res: StudyResult, kept: pd.DataFrame, factors: list[str] | None,
+               models: list) -> None:  # fmt: skip
+    """The factorial linear and ordinal models (analysis.factorial, analysis.ordinal):
+    tables ``factorial_terms``, ``emmeans``, ``factorial_contrasts``, ``ordinal_terms``,
+    their coefficients appended to ``models``, warnings and the sensitivity line in
+    ``notes``."""
+    from analysis import factorial, ordinal
+
+    factors = factors or list(res.infos[0].factors)
+    prepared = _attempt(res, "the factorial model", lambda: factorial.factorial_rows(
+        kept, factors))
+    if prepared is None:
+        return
+    rows, dropped = prepared
+    factors = [f for f in factors if f in rows.columns and rows[f].nunique() >= 2]
+    res.notes += [f"ratings: {n}" for n in dropped]
+    lin = _attempt(res, "the factorial model", lambda: factorial.analyse_factorial(rows,
+                                                                                   factors))
+    if lin is not None:
+        res.tables["factorial_terms"] = lin.terms
+        res.tables["emmeans"] = lin.emmeans
+        res.tables["factorial_contrasts"] = lin.contrasts
+        models.append(lin.coefficients)
+        res.notes += [f"ratings, {lin.formula}: {w}" for w in lin.warnings]
+        res.model_texts[f"Factorial model {lin.formula} (Type-III Wald tests)"] = \
+            lin.terms.to_string(index=False)
+    ordi = _attempt(res, "the ordinal mixed model", lambda: ordinal.ordinal_factorial(
+        rows, factors))
+    if ordi is not None:
+        res.tables["ordinal_terms"] = ordi.terms
+        models.append(ordi.coefficients)
+        res.notes += [f"ratings, ordinal model: {w}" for w in ordi.warnings]
+        if lin is not None:
+            line = ordinal.sensitivity(lin.terms, ordi.terms, linear_coef=lin.coefficients,
+                                       ordinal_coef=ordi.coefficients)
+            if "disagree" in line and "stimulus" in lin.random:
+                line += (" (the linear model has a stimulus random effect, the ordinal "
+                         "model a participant random effect only)")
+            res.notes.append("ratings: " + line)
 
 
 def _detection(res: StudyResult, kept: pd.DataFrame, factor: str | None, fig_dir: Path) -> None:

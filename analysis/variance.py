@@ -29,6 +29,8 @@ from scipy import linalg, optimize, stats
 
 #: Likelihood-ratio bound of a 95 % interval for one parameter.
 CHI2_95 = float(stats.chi2.ppf(0.95, 1))
+#: A variance below this share of the total is on the boundary (0).
+BOUNDARY = 1e-6
 
 
 class CrossedReml:
@@ -68,7 +70,9 @@ class CrossedReml:
             xvy = (self.Xty - A.T @ Mb) / ve
             yvy = (self.yty - b @ Mb) / ve
             cx = linalg.cho_factor(xvx)
-        except linalg.LinAlgError:
+        except (linalg.LinAlgError, ValueError):
+            # ValueError: a non-finite matrix (a variance the data cannot bound ran off
+            # to overflow); either way this point is not a maximum
             return -np.inf
         beta = linalg.cho_solve(cx, xvy)
         logdet_v = (self.n - self.q) * np.log(ve) + 2.0 * np.log(np.diag(cm[0])).sum()
@@ -94,34 +98,66 @@ class CrossedReml:
             return v
 
         scale = max(float(np.sum(start)), 1e-8)
-        res = optimize.minimize(lambda sd: -self.loglik(full(sd)) / self.n,
+
+        def objective(sd: np.ndarray) -> float:
+            value = -self.loglik(full(sd)) / self.n
+            return value if np.isfinite(value) else 1e30
+
+        res = optimize.minimize(objective,
                                 np.sqrt(np.maximum(np.asarray(start)[free], 1e-4 * scale)),
                                 method="L-BFGS-B", bounds=[(lo, None) for lo in lower])  # fmt: skip
         v = full(res.x)
         return self.loglik(v), v
 
 
+#: Most doublings of the step when searching for the upper end of a profile interval
+#: (beyond ``est + step * 2**MAX_DOUBLINGS`` the interval is reported as unbounded).
+MAX_DOUBLINGS = 30
+#: Most likelihood maximisations of one root search (brentq's ``maxiter``).
+MAX_ROOT_STEPS = 40
+
+
+def _root(excess, lo: float, hi: float, f_lo: float, f_hi: float, xtol: float) -> float:
+    """The crossing of ``excess`` between ``lo`` and ``hi``; the end nearer to it when
+    the signs do not differ (a flat or slightly non-monotone profile)."""
+    if not (np.isfinite(f_lo) and np.isfinite(f_hi)) or f_lo * f_hi > 0:
+        return lo if abs(f_lo) <= abs(f_hi) else hi
+    return float(optimize.brentq(excess, lo, hi, xtol=xtol, maxiter=MAX_ROOT_STEPS,
+                                 disp=False))
+
+
 def _profile_interval(reml: CrossedReml, lmax: float, vhat: np.ndarray,
                       k: int) -> tuple[float, float]:  # fmt: skip
-    """The 95 % profile-likelihood interval of variance ``k`` (DESIGN.md 8)."""
+    """The 95 % profile-likelihood interval of variance ``k`` (DESIGN.md 8).
+
+    The search is bounded: at most :data:`MAX_DOUBLINGS` steps outward and
+    :data:`MAX_ROOT_STEPS` per root, to a relative tolerance of 1e-4 of the scale of
+    the variances (an estimate at 0 needs no lower search: its interval starts at 0).
+    """
     def excess(c: float) -> float:
         return 2.0 * (lmax - reml.maximise(vhat, fixed=k, value=c)[0]) - CHI2_95
 
     est = float(vhat[k])
+    scale = max(float(vhat.sum()), 1e-12)
+    xtol = 1e-4 * max(est, 1e-2 * scale)
+    residual = k == len(vhat) - 1
     low = 0.0
-    if est > 0 and excess(0.0 if k < len(vhat) - 1 else 1e-6 * est) > 0:
-        low = optimize.brentq(excess, 1e-6 * est if k == len(vhat) - 1 else 0.0, est,
-                              xtol=1e-5 * max(est, 1e-3))  # fmt: skip
-    step = max(est, 0.05 * float(vhat.sum()))
+    if est > BOUNDARY * scale:
+        bottom = 1e-6 * est if residual else 0.0
+        f_bottom = excess(bottom)
+        if f_bottom > 0:
+            low = _root(excess, bottom, est, f_bottom, -CHI2_95, xtol)
+    step = max(est, 0.05 * scale)
     high = est + step
-    for _ in range(60):
-        if excess(high) > 0:
+    for _ in range(MAX_DOUBLINGS):
+        f_high = excess(high)
+        if f_high > 0:
             break
-        high += step
         step *= 2.0
+        high = est + step
     else:
         return low, np.inf
-    return low, optimize.brentq(excess, est, high, xtol=1e-5 * max(est, 1e-3))
+    return low, _root(excess, est, high, -CHI2_95, f_high, xtol)
 
 
 def crossed_reml(fit) -> CrossedReml:

@@ -121,7 +121,7 @@ def test_analyze_ratings_contract(sessions, tmp_path):
         summary["mean"] <= summary["ci_high"]).all()
     models = pd.read_csv(out / "models.csv")
     assert list(models.columns) == ["model", "term", "estimate", "se", "ci_low", "ci_high", "p"]
-    assert set(models["model"]) == {"lmm", "ordinal"}
+    assert set(models["model"]) == {"lmm", "ordinal", "lmm-factorial", "clmm"}
     lmm = models[models["model"] == "lmm"].set_index("term")
     assert {"condition[offline]", "condition[pca]", "var(participant)",
             "var(stimulus)"} <= set(lmm.index)  # fmt: skip
