@@ -44,6 +44,18 @@ from analysis.ratings import MODEL_COLUMNS, OPTIMISERS, random_effects, rating_t
 BOUNDARY = 1e-6
 
 
+#: Design factors that number the stimuli of a cell (replicates, not conditions): the
+#: stimulus random effect covers them, so they are not fixed factors of the model.
+REPLICATE_FACTORS = ("item",)
+
+
+def model_factors(factors: dict) -> list[str]:
+    """The factors of the factorial model: the design's factors with >= 2 levels, less
+    :data:`REPLICATE_FACTORS`."""
+    return [f for f, levels in factors.items()
+            if len(levels) >= 2 and f not in REPLICATE_FACTORS]
+
+
 @dataclass
 class FactorialResult:
     """A fitted factorial rating model and its tables (see the module docstring)."""

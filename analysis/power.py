@@ -39,11 +39,24 @@ def _interval(k: int, n: int) -> tuple[float, float]:
     return float(lo), float(hi)
 
 
-def _rating_p(folder: Path, factor: str, a: str, b: str) -> float:
-    data = load_sessions(folder)
-    rows = ratings.rating_table(exclusions.kept(exclusions.apply(data)), factor)
+def _rating_p(folder: Path, factor: str, a: str, b: str, factors: list[str]) -> dict:
+    """p of the B-vs-A contrast (``contrast``), and with ``factors`` the Type-III p of the
+    factor and of the highest interaction in the factorial model (``factorial``,
+    ``interaction``) and of the factor in the ordinal mixed model (``ordinal``)."""
+    from analysis import factorial, ordinal
+
+    kept = exclusions.kept(exclusions.apply(load_sessions(folder)))
+    rows = ratings.rating_table(kept, factor)
     table = ratings.mixed_table(ratings.mixed_model(rows, reference=a), intervals=False)
-    return float(table.loc[table["term"] == f"condition[{b}]", "p"].iloc[0])
+    out = {"contrast": float(table.loc[table["term"] == f"condition[{b}]", "p"].iloc[0])}
+    if factors:
+        frows, _ = factorial.factorial_rows(kept, factors)
+        terms = factorial.analyse_factorial(frows, factors).terms.set_index("term")["p"]
+        out["factorial"] = float(terms[factor])
+        out["interaction"] = float(terms[" x ".join(factors)]) if len(factors) > 1 else np.nan
+        oterms = ordinal.ordinal_factorial(frows, factors).terms.set_index("term")["p"]
+        out["ordinal"] = float(oterms[factor])
+    return out
 
 
 def _thresholds(folder: Path, sigmoid: str) -> np.ndarray:
@@ -87,7 +100,12 @@ def power_analysis(design: str | Path, effect: float, participants: list[int], r
     -------
     dict
         ``kind``, ``effect``, ``curve`` (``participants``, ``power``, ``ci_low``,
-        ``ci_high``, ``reps``), ``participants_needed`` (None when no number reached the
+        ``ci_high``, ``reps``; for rating designs also ``power_factorial`` (the factor's
+        Type-III test in the factorial model of the design's factors),
+        ``power_ordinal`` (its test in the ordinal mixed model) and, with two or more
+        factors, ``interaction_rejections`` (share of studies rejecting the highest
+        interaction, which the observer does not have: a type-I rate)),
+        ``participants_needed`` (None when no number reached the
         target) and ``answer`` (one sentence).
     """
     raw = read_design(design)
@@ -126,14 +144,23 @@ def power_analysis(design: str | Path, effect: float, participants: list[int], r
         else:
             raise AnalysisError(f"{design}: power is for rating and staircase designs, not {kind}")
         curve = []
+        factors = []
+        if kind == "rating":
+            from analysis.factorial import model_factors
+
+            factors = model_factors({f: v for f, v in raw.get("factors", {}).items()})
         for n in participants:
             hits = 0
+            more = {"factorial": 0, "interaction": 0, "ordinal": 0}
             for r in range(reps):
                 s = seed + 1000 * n + r
                 if kind == "rating":
                     folder = simulate(design, work / f"n{n}-r{r}", n, s,
                                       {"observer.stimulus_seed": s, **over})
-                    p = _rating_p(folder, factor, a, b)
+                    ps = _rating_p(folder, factor, a, b, factors)
+                    p = ps["contrast"]
+                    for key in more:
+                        more[key] += bool(ps.get(key, np.nan) < 0.05)
                 else:
                     import pingouin as pg
 
@@ -143,8 +170,15 @@ def power_analysis(design: str | Path, effect: float, participants: list[int], r
                     p = float(pg.ttest(ga, gb, correction=True)["p_val"].iloc[0])
                 hits += p < 0.05
             lo, hi = _interval(hits, reps)
-            curve.append({"participants": n, "power": hits / reps, "ci_low": lo, "ci_high": hi,
-                          "reps": reps})
+            point = {"participants": n, "power": hits / reps, "ci_low": lo, "ci_high": hi,
+                     "reps": reps}
+            if factors:
+                point.update(power_factorial=more["factorial"] / reps,
+                             power_ordinal=more["ordinal"] / reps)
+                if len(factors) > 1:
+                    # the simulated observer has no interaction: this is its type-I rate
+                    point["interaction_rejections"] = more["interaction"] / reps
+            curve.append(point)
             if progress is not None:
                 print(f"N = {n}: {hits}/{reps} significant", file=progress, flush=True)
     finally:

@@ -123,7 +123,10 @@ def _factorial(res: StudyResult, kept: pd.DataFrame, factors: list[str] | None,
     ``notes``."""
     from analysis import factorial, ordinal
 
-    factors = factors or list(res.infos[0].factors)
+    factors = factors or factorial.model_factors(res.infos[0].factors)
+    if not factors:
+        res.notes.append("ratings: no design factor with two levels for the factorial model")
+        return
     prepared = _attempt(res, "the factorial model", lambda: factorial.factorial_rows(
         kept, factors))
     if prepared is None:

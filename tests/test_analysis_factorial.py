@@ -233,3 +233,52 @@ def test_sensitivity_line():
     coef_o = pd.DataFrame({"term": ["a[S.x]"], "estimate": [-0.2]})
     assert "opposite signs" in ordinal.sensitivity(lin, same, linear_coef=coef_l,
                                                    ordinal_coef=coef_o)
+
+
+def test_factorial_and_threshold_recovery_small(tmp_path):
+    """A CI-sized run of analysis.recovery_factorial (the 200-data-set run is the slow
+    test below): the intervals of the interaction (truth 0), of the source effect and
+    of the ordinal thresholds hold the truth, and the errors are of the size the
+    intervals claim."""
+    from analysis.recovery_factorial import run_factorial_recovery
+
+    res = run_factorial_recovery(datasets=3, participants=8, seed=40, out=tmp_path)
+    assert res["interaction_intervals"] == 3 and res["thresholds_intervals"] == 18
+    fac = pd.read_csv(tmp_path / "recovery_factorial.csv")
+    assert fac["covered"].sum() >= 7
+    ordi = pd.read_csv(tmp_path / "recovery_ordinal.csv")
+    th = ordi[ordi["term"].str.startswith("threshold")]
+    z = (th["estimate"] - th["truth"]) / th["se"]
+    assert th["covered"].mean() >= 14 / 18 and abs(z.mean()) < 1.0 and z.std() < 1.8
+    np.testing.assert_allclose(th.groupby("term")["truth"].first(),
+                               [-1.8, -1.0, -0.3, 0.3, 1.0, 1.8], atol=1e-12)
+
+
+@pytest.mark.slow
+def test_factorial_and_threshold_recovery_200_datasets():
+    """Coverage over 200 simulated data sets (``python -m analysis.recovery_factorial
+    --datasets 200`` reports the same numbers).
+
+    Why 200: a nominal 95 % interval that is 20 % too narrow (half-width 0.8 x 1.96)
+    covers 2 Phi(1.568) - 1 = 88.3 %. With 200 intervals the count of covered ones is
+    Binomial(200, p): a correct interval (p = 0.95) lands in 90-99 % (180..198) with
+    probability 0.998, and the too-narrow one (p = 0.883) reaches 180 only with
+    probability 0.27, so it is caught 73 % of the time from one term alone; the six
+    thresholds give 1200 intervals (correlated within a data set), where the too-narrow
+    interval passes 1080 with probability 0.036.
+    """
+    from analysis.recovery_factorial import run_factorial_recovery
+
+    res = run_factorial_recovery(datasets=200, participants=8, seed=1000)
+    for key in ("interaction", "source", "thresholds"):
+        assert 0.90 <= res[f"coverage_{key}"] <= 0.99, (key, res)
+
+
+def test_power_covers_the_factorial_and_ordinal_models():
+    from analysis.power import power_analysis
+    from analysis.recovery_factorial import FACTORIAL_DESIGN
+
+    res = power_analysis(FACTORIAL_DESIGN, -2.0, [8], reps=2, contrast="original,pca")
+    point = res["curve"][0]
+    assert point["power"] == 1.0 and point["power_factorial"] == 1.0
+    assert point["power_ordinal"] == 1.0 and 0.0 <= point["interaction_rejections"] <= 1.0
