@@ -126,6 +126,9 @@ def _read_sidecar(tsv: Path) -> dict:
         side = json.loads(js.read_text())
     except (OSError, json.JSONDecodeError) as err:
         raise AnalysisError(f"{js}: not valid JSON ({err})") from None
+    if not isinstance(side, dict):
+        raise AnalysisError(f"{js}: the sidecar must be a JSON object, not a "
+                            f"{type(side).__name__}")
     design = side.get("Design")
     if not isinstance(design, dict):
         raise AnalysisError(f"{js}: key 'Design' missing or not an object")

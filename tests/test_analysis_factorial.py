@@ -63,8 +63,9 @@ def test_shipped_designs_analyse_with_every_factor(shipped, tmp_path, design):
         assert (contrasts["p_holm"] >= contrasts["p_unc"] - 1e-12).all()
         html = (out / "report.html").read_text()
         assert "sensitivity: the ordinal and the linear model" in html
-    # each stimulus of these designs is its own cell: said in one line, not a crash
-    assert "one stimulus per cell" in html
+        # each stimulus of these designs is its own cell of the full factorial model:
+        # said in one line beside the result, not a crash
+        assert ("one stimulus per cell" in html) == (not option)
 
 
 def test_factorial_matches_statsmodels_refit(shipped):
@@ -282,3 +283,15 @@ def test_power_covers_the_factorial_and_ordinal_models():
     point = res["curve"][0]
     assert point["power"] == 1.0 and point["power_factorial"] == 1.0
     assert point["power_ordinal"] == 1.0 and 0.0 <= point["interaction_rejections"] <= 1.0
+
+
+def test_sidecar_that_is_a_json_list_is_one_line(shipped, tmp_path):
+    import shutil
+
+    data = tmp_path / "s"
+    shutil.copytree(shipped["crowd"] / "sub-sim001", data / "sub-sim001")
+    sidecar = sorted(data.rglob("*_beh.json"))[0]
+    sidecar.write_text("[1, 2]")
+    done = analyze(data, "--out", tmp_path / "o")
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert "must be a JSON object, not a list" in done.stderr and sidecar.name in done.stderr
