@@ -11,14 +11,14 @@ other factors and Holm-corrected within each such family.
 
 Result contract (:class:`FactorialResult`, what ``analysis.study`` and the report read):
 
-- ``terms``: ``term`` (``source``, ``source x display``), ``df``, ``statistic``,
-  ``test`` (``chi2`` Wald for the mixed model, ``F`` for least squares), ``df_resid``
-  (NaN for chi2), ``p``.
+- ``terms``: ``term`` (``source``, ``source x display``), ``df``, ``statistic``
+  (the Wald chi2 / df), ``test`` (``F``), ``df_resid`` (least squares: the residual
+  df; mixed model: the containment df of :func:`containment_df`), ``p``.
 - ``emmeans``: one column per factor (``""`` where the factor is averaged over),
   ``effect`` (the factor name, or ``A x B`` for cells), ``mean``, ``se``,
-  ``ci_low``, ``ci_high`` (95 %, normal for the mixed model, t for least squares).
+  ``ci_low``, ``ci_high`` (95 %, t with ``df_resid`` of the terms).
 - ``contrasts``: ``factor``, ``by`` (``display=avatar``, ``""`` without other factors),
-  ``a``, ``b``, ``estimate`` (a - b), ``se``, ``statistic`` (z or t), ``ci_low``,
+  ``a``, ``b``, ``estimate`` (a - b), ``se``, ``statistic`` (t), ``ci_low``,
   ``ci_high``, ``p_unc``, ``p_holm``.
 - ``coefficients``: :data:`analysis.ratings.MODEL_COLUMNS`, ``model = "lmm-factorial"``
   (or ``ols-factorial``), the sum-coded coefficients and the variance components.
@@ -204,7 +204,8 @@ def analyse_factorial(rows: pd.DataFrame, factors: list[str]) -> FactorialResult
         fe = list(fit.fe_params.index)
         beta = fit.fe_params.to_numpy()
         cov = fit.cov_params().loc[fe, fe].to_numpy()
-        crit, dfr = stats.norm.ppf(0.975), np.nan
+        dfr = containment_df(data, factors, list(vc))
+        crit = stats.t.ppf(0.975, dfr)
     else:
         fit = smf.ols(formula, data).fit()
         notes.append("no random effect identifiable: fitted by least squares")
@@ -225,22 +226,33 @@ def analyse_factorial(rows: pd.DataFrame, factors: list[str]) -> FactorialResult
         if name == "Intercept":
             continue
         stat, df = _wald(beta, cov, cols)
-        if kind == "lmm":
-            p = float(stats.chi2.sf(stat, df))
-            terms.append({"term": _label(name, factors), "df": df, "statistic": stat,
-                          "test": "chi2", "df_resid": np.nan, "p": p})
-        else:
-            f = stat / df
-            terms.append({"term": _label(name, factors), "df": df, "statistic": f,
-                          "test": "F", "df_resid": dfr, "p": float(stats.f.sf(f, df, dfr))})
+        f = stat / df
+        terms.append({"term": _label(name, factors), "df": df, "statistic": f,
+                      "test": "F", "df_resid": dfr, "p": float(stats.f.sf(f, df, dfr))})
     grid = _grid(rows, factors)
     X = np.asarray(patsy.build_design_matrices([info], grid)[0])
     emm = _emmeans(grid, X, beta, cov, factors, crit)
     con = _contrasts(grid, X, beta, cov, factors, crit, kind, dfr)
-    coef = _coefficients(fit, kind, fe, beta, cov, crit, factors)
+    coef = _coefficients(fit, kind, fe, beta, cov, crit, factors, dfr)
     return FactorialResult(factors=factors, formula=formula, kind=kind, fit=fit,
                            random=list(vc), terms=pd.DataFrame(terms), emmeans=emm,
                            contrasts=con, coefficients=coef, warnings=notes)
+
+
+def containment_df(rows: pd.DataFrame, factors: list[str], random: list[str]) -> float:
+    """Denominator degrees of freedom of the fixed terms (the containment method).
+
+    With a stimulus random effect, the stimuli are nested in the cells of ``factors``,
+    so every term is tested against the stimulus stratum: ``stimuli - cells`` df. With
+    a participant effect only, the terms vary within participants and the residual
+    stratum holds ``n - cells - (participants - 1)`` df. At least 1.
+    """
+    cells = len(rows[factors].drop_duplicates())
+    if "stimulus" in random:
+        df = rows["stimulus"].nunique() - cells
+    else:
+        df = len(rows) - cells - (rows["participant"].nunique() - 1)
+    return float(max(df, 1))
 
 
 def _estimate(L: np.ndarray, beta: np.ndarray, cov: np.ndarray) -> tuple[float, float]:
@@ -281,8 +293,7 @@ def _contrasts(grid: pd.DataFrame, X: np.ndarray, beta: np.ndarray, cov: np.ndar
                 L = X[idx[a]] - X[idx[b]]
                 est, se = _estimate(L, beta, cov)
                 stat = est / se if se > 0 else np.nan
-                p = (2 * stats.norm.sf(abs(stat)) if kind == "lmm"
-                     else 2 * stats.t.sf(abs(stat), dfr))
+                p = 2 * stats.t.sf(abs(stat), dfr)
                 family.append({"factor": f, "by": by, "a": levels[a], "b": levels[b],
                                "estimate": est, "se": se, "statistic": stat,
                                "ci_low": est - crit * se, "ci_high": est + crit * se,
@@ -298,10 +309,10 @@ def _contrasts(grid: pd.DataFrame, X: np.ndarray, beta: np.ndarray, cov: np.ndar
 
 
 def _coefficients(fit, kind: str, fe: list[str], beta: np.ndarray, cov: np.ndarray,
-                  crit: float, factors: list[str]) -> pd.DataFrame:  # fmt: skip
+                  crit: float, factors: list[str], dfr: float) -> pd.DataFrame:  # fmt: skip
     se = np.sqrt(np.maximum(np.diag(cov), 0))
     z = np.divide(beta, se, out=np.full_like(beta, np.nan), where=se > 0)
-    p = 2 * stats.norm.sf(np.abs(z)) if kind == "lmm" else np.asarray(fit.pvalues)
+    p = 2 * stats.t.sf(np.abs(z), dfr) if kind == "lmm" else np.asarray(fit.pvalues)
     rows = pd.DataFrame({"model": f"{kind}-factorial", "term": [_label(t, factors) for t in fe],
                          "estimate": beta, "se": se, "ci_low": beta - crit * se,
                          "ci_high": beta + crit * se, "p": p})
