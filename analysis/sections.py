@@ -345,6 +345,8 @@ def ratings(ctx: Context) -> AnalysisResult:
     try:
         fit, label = rt.mixed_model(rows), "LMM"
         how = "a linear mixed model with crossed random intercepts of participant and stimulus"
+        warn += [f"ratings: {n}" for n in rt.random_effects(
+            rows.assign(stimulus=rows["stimulus"].astype(str)), ["condition"])[1]]
     except AnalysisError as err:
         fit, label = rt.fixed_model(rows), "OLS"
         how = "least squares (no random effect identifiable)"

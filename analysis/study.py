@@ -24,7 +24,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from analysis import choices, exclusions, nafc_section, sections
+from analysis import choices, exclusions, factorial_section, nafc_section, sections
 from analysis.errors import AnalysisError
 from analysis.io import SessionInfo, load_sessions
 from analysis.ratings import MODEL_COLUMNS
@@ -125,6 +125,8 @@ def _wanted(kept: pd.DataFrame, info: SessionInfo,
     emotion = sections.emotion_columns(ctx) is not None
     wanted = [
         ("ratings", "Ratings", sections.ratings, "rating" in kinds and not emotion),
+        ("factorial", "Factorial model of the ratings", factorial_section.factorial,
+         "rating" in kinds and not emotion),
         ("detection", "Signal detection and proportion correct", sections.detection,
          bool(kinds & {"yesno", "2afc"}) and not emotion),
         ("psychometric", "Psychometric functions", sections.psychometric,
