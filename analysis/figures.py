@@ -51,7 +51,8 @@ def ratings(summary: pd.DataFrame, rows: pd.DataFrame, folder: Path) -> list[Pat
     err = np.vstack([summary["mean"] - summary["ci_low"], summary["ci_high"] - summary["mean"]])
     ax.errorbar(x, summary["mean"], yerr=err, fmt="o", color="C0", capsize=4, zorder=2,
                 label="mean, 95 % bootstrap CI")
-    ax.set(xticks=x, xticklabels=summary["condition"], ylim=(1, 7), ylabel="rating (1-7)",
+    top = int(rows["scale_points"].max()) if "scale_points" in rows else 7
+    ax.set(xticks=x, xticklabels=summary["condition"], ylim=(1, top), ylabel=f"rating (1-{top})",
            title="naturalness ratings by condition")
     ax.legend(fontsize=7, loc="lower left")
     return save(fig, folder, "ratings")
@@ -236,7 +237,8 @@ def interaction(rows: pd.DataFrame, x: str, trace: str, folder: Path) -> list[Pa
             stat["count"])
         ax.errorbar(np.arange(len(xs)) + 0.05 * j, stat["mean"], yerr=np.nan_to_num(half),
                     fmt="-o", capsize=3, label=f"{trace} = {lv}")
-    ax.set(xticks=range(len(xs)), xticklabels=xs, xlabel=x, ylabel="mean rating (1-7)",
+    top = int(rows["scale_points"].max()) if "scale_points" in rows else 7
+    ax.set(xticks=range(len(xs)), xticklabels=xs, xlabel=x, ylabel=f"mean rating (1-{top})",
            title=f"rating by {x} x {trace} (95 % t CI)")
     ax.legend(fontsize=7)
     return save(fig, folder, f"interaction_{x}_{trace}")

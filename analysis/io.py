@@ -233,6 +233,15 @@ def _typed(table: pd.DataFrame, tsv: Path) -> pd.DataFrame:
     return table
 
 
+def scale_points(design: dict) -> int:
+    """Points of the design's rating scale (``Design.response_options.points``, else 7)."""
+    opts = design.get("response_options")
+    points = opts.get("points", 7) if isinstance(opts, dict) else 7
+    if isinstance(points, bool) or not isinstance(points, int) or not 2 <= points <= 11:
+        raise AnalysisError(f"Design.response_options.points: {points!r} is not 2..11")
+    return points
+
+
 def load_sessions(
     path: str | Path, manifest: str | Path | None = None, with_info: bool = False
 ) -> pd.DataFrame | tuple[pd.DataFrame, list[SessionInfo]]:
@@ -297,6 +306,9 @@ def load_sessions(
     data = pd.concat(tables, ignore_index=True)
     if data.empty:
         raise AnalysisError(f"{path}: the sessions hold no complete trial")
+    # the rating scale's points (2..11 keys; 7 for sidecars from before the kinds)
+    points = {str(i.file): scale_points(i.meta) for i in infos}
+    data["scale_points"] = data["source_file"].map(points)
     key = ["participant", "session", "task", "trial"]
     dup = data.duplicated(key, keep=False)
     if dup.any():

@@ -1,4 +1,4 @@
-"""Naturalness ratings (1..7): summaries, crossed mixed model, ordinal model, contrasts.
+"""Ratings (1..N, N = 7 by default): summaries, crossed mixed model, ordinal model, contrasts.
 
 DESIGN.md 8: the linear mixed model ``rating ~ condition + (1 | participant) +
 (1 | stimulus)`` with crossed random effects (statsmodels MixedLM with one group and
@@ -39,12 +39,14 @@ def rating_table(data: pd.DataFrame, factor: str) -> pd.DataFrame:
     if factor not in rows.columns:
         raise AnalysisError(f"--factor: {factor!r} is not a column of the sessions")
     rows["rating"] = pd.to_numeric(rows["response"], errors="coerce")
-    bad = rows["response"].notna() & (rows["rating"].isna() | ~rows["rating"].between(1, 7))
+    top = rows["scale_points"] if "scale_points" in rows else pd.Series(7, index=rows.index)
+    bad = rows["response"].notna() & (rows["rating"].isna() | (rows["rating"] < 1)
+                                      | (rows["rating"] > top))  # fmt: skip
     if bad.any():
         r = rows[bad].iloc[0]
         raise AnalysisError(
             f"{r['source_file']}: trial {int(r['trial'])} has rating {r['response']!r}; "
-            "expected 1..7"
+            f"expected 1..{int(top[bad].iloc[0])}"
         )
     rows = rows.dropna(subset=["rating"])
     present = rows[factor].astype("category").cat.remove_unused_categories()

@@ -382,7 +382,8 @@ def ratings(ctx: Context) -> AnalysisResult:
                         for r in coefs.itertuples())
     means = ", ".join(f"{r.condition} M = {apa.num(r.mean)}, {apa.ci(r.ci_low, r.ci_high)}"
                       for r in summary.itertuples())
-    text = (f"Ratings (1-7) of {rows['participant'].nunique()} participant(s) by {factor}: "
+    top = int(rows["scale_points"].max()) if "scale_points" in rows else 7
+    text = (f"Ratings (1-{top}) of {rows['participant'].nunique()} participant(s) by {factor}: "
             f"{means} (bootstrap over participants). In {how}, {factor} "
             f"{'affected' if p < 0.05 else 'did not reliably affect'} the ratings, "
             f"{apa.stat(stat, df, chi2)}, {apa.p_value(p)} (Wald); {effects}.")
