@@ -30,6 +30,30 @@ def _terms_text(terms: pd.DataFrame) -> str:
     return "; ".join(parts)
 
 
+def emmeans_figure(emmeans: pd.DataFrame, factors: list[str], folder) -> list:
+    """The marginal means of the highest-order effect with their 95 % intervals: the
+    first factor on the x axis, one line per level (combination) of the others."""
+    from analysis.figures import _plt, save
+
+    effect = " x ".join(factors)
+    cells = emmeans[emmeans["effect"] == effect]
+    x, others = factors[0], factors[1:]
+    xs = list(dict.fromkeys(cells[x].astype(str)))
+    fig, ax = _plt().subplots(figsize=(5.5, 3.6))
+    groups = cells.groupby(others, sort=False) if others else [("", cells)]
+    for j, (level, g) in enumerate(groups):
+        g = g.set_index(g[x].astype(str)).reindex(xs)
+        err = np.vstack([g["mean"] - g["ci_low"], g["ci_high"] - g["mean"]])
+        name = ", ".join(map(str, level if isinstance(level, tuple) else (level,)))
+        ax.errorbar(np.arange(len(xs)) + 0.06 * j, g["mean"], yerr=err, fmt="-o", capsize=3,
+                    label=f"{' x '.join(others)} = {name}" if others else None)
+    ax.set(xticks=range(len(xs)), xticklabels=xs, xlabel=x, ylabel="marginal mean rating",
+           title=f"estimated marginal means, {effect} (95 % CI)")
+    if others:
+        ax.legend(fontsize=7)
+    return save(fig, folder, "emmeans_" + "_".join(factors))
+
+
 def factorial(ctx) -> AnalysisResult:
     """The factorial linear and ordinal models of the rating trials in ``ctx``.
 
@@ -89,6 +113,7 @@ def factorial(ctx) -> AnalysisResult:
                          "model a participant random effect only)")
             warn.append("ratings: " + line)
             numbers["sensitivity"] = line
+    figs = emmeans_figure(lin.emmeans, factors, ctx.fig_dir) if lin is not None else []
     if lin is None and ordi is None:
         raise AnalysisError("neither the factorial linear nor the ordinal model could be "
                             "fitted: " + "; ".join(warn))
@@ -96,6 +121,6 @@ def factorial(ctx) -> AnalysisResult:
                             else _terms_text(ordi.terms))  # fmt: skip
     return AnalysisResult(
         name="factorial", title=f"Factorial model of the ratings ({' x '.join(factors)})",
-        paragraph=" ".join(text), tables=tables,
+        paragraph=" ".join(text), tables=tables, figures=figs,
         models=pd.concat(models, ignore_index=True)[MODEL_COLUMNS], warnings=warn,
         texts=texts, numbers=numbers, headline=head)
