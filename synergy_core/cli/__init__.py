@@ -16,11 +16,11 @@ import signal
 import sys
 import threading
 import traceback
-import warnings
 from collections.abc import Iterator
 from importlib.metadata import entry_points
 
-from synergy_core.errors import SynergyError, SynergyWarning
+from synergy_core.cli.warnlines import one_line
+from synergy_core.errors import SynergyError
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -73,11 +73,6 @@ def debug_wanted(argv: list[str]) -> tuple[bool, list[str]]:
     return flagged or env, rest
 
 
-def one_line(text: str) -> str:
-    """``text`` with its line breaks and runs of blanks as single spaces."""
-    return " ".join(str(text).split())
-
-
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``synergy`` console command.
 
@@ -128,27 +123,11 @@ def _run(argv: list[str]) -> int:
         return 0
     from synergy_core.cli.data_map import reading_given, repairs_reported
     from synergy_core.cli.json_stdout import json_only_stdout
+    from synergy_core.cli.warnlines import warnings_as_lines
 
     with json_only_stdout(getattr(args, "json", False) is True), repairs_reported(args), \
             reading_given(args), warnings_as_lines():  # fmt: skip
         return int(args.func(args) or 0)
-
-
-@contextlib.contextmanager
-def warnings_as_lines() -> Iterator[None]:
-    """While a command runs, each :class:`~synergy_core.errors.SynergyWarning` (a file of a
-    folder left out, ...) is one ``synergy: warning: ...`` line on standard error."""
-    with warnings.catch_warnings():
-        shown = warnings.showwarning
-
-        def show(message, category, filename, lineno, file=None, line=None) -> None:
-            if issubclass(category, SynergyWarning):
-                print(f"synergy: warning: {one_line(message)}", file=sys.stderr, flush=True)
-            else:
-                shown(message, category, filename, lineno, file, line)
-
-        warnings.showwarning = show
-        yield
 
 
 def _traceback(debug: bool) -> None:

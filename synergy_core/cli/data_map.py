@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import sys
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
@@ -75,19 +74,12 @@ def repairs_reported(args: argparse.Namespace) -> Iterator[None]:
     if not getattr(args, "repair", False):
         yield
         return
+    from synergy_core.cli.warnlines import warnings_as_lines
     from synergy_core.io.plausible import RepairedDataWarning, repairing
 
-    with repairing(), warnings.catch_warnings():
+    with repairing(), warnings.catch_warnings(), \
+            warnings_as_lines({RepairedDataWarning: "repaired"}):  # fmt: skip
         warnings.simplefilter("always", RepairedDataWarning)
-        shown = warnings.showwarning
-
-        def show(message, category, filename, lineno, file=None, line=None) -> None:
-            if issubclass(category, RepairedDataWarning):
-                print(f"synergy: repaired: {message}", file=sys.stderr, flush=True)
-            else:
-                shown(message, category, filename, lineno, file, line)
-
-        warnings.showwarning = show
         yield
 
 
